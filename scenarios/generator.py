@@ -1,0 +1,138 @@
+"""The scenario generator: ``generate(spec, seed) -> (ImuRecord, Truth)``.
+
+Physics (DESIGN.md): stationary IMU at a fixed place, NED navigation frame, FRD body frame. Row k of
+the record is the mean over (t_{k−1}, t_k] (record.py): the gyro row is the rotation vector of the exact
+inertial increment C_nb(t_{k−1})ᵀ·Exp(ω_ie^n·dt)·C_nb(t_k), divided by dt (so ω_ib = ω_nb + C_bn ω_ie,
+with no coning error); the accelerometer row is the mean specific force C_bn·(−g^n) by the trapezoid
+rule. Sensor errors per axis: (1 + scale)·truth + constant bias + Gauss–Markov bias + rate random walk +
+white noise of per-sample σ = density/√dt. Every random stream is its own child of the seed's
+``SeedSequence``, so adding one error term does not change the others' draws.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import lfilter
+
+from . import motion
+from .earth import earth_rate_ned, gravity_ned
+from .record import ImuRecord, Truth
+from .rotations import quat_conj, quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_rotate_inverse, quat_to_rotvec
+from .sensors import SensorModel, TriadErrors
+from .spec import ScenarioSpec
+from .units import wrap_angle
+
+# child streams of a run's SeedSequence
+_HEADING, _MOTION, _GYRO_BIAS, _GYRO_NOISE, _GYRO_DRIFT, _ACCEL_BIAS, _ACCEL_NOISE, _ACCEL_DRIFT, _VIBRATION = range(9)
+
+
+def seed_sequence(seed) -> np.random.SeedSequence:
+    """A SeedSequence from an int, a sequence of ints or a SeedSequence (not mutated)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    return np.random.SeedSequence(seed)
+
+
+def _child(ss: np.random.SeedSequence, i: int) -> np.random.Generator:
+    # derive without mutating ss (SeedSequence.spawn counts children and would change on a second call)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (i,))))
+
+
+def attitude_profile(spec: ScenarioSpec, t: np.ndarray, rng: np.random.Generator, heading0: float):
+    """(roll, pitch, yaw) in rad at times t (s from the record start) for the spec's motion."""
+    n = t.size
+    roll = np.full(n, np.radians(spec.roll_deg))
+    pitch = np.full(n, np.radians(spec.pitch_deg))
+    if spec.motion == "static":
+        yaw = np.zeros(n)
+    elif spec.motion == "carousel":
+        yaw = np.radians(spec.yaw_rate_deg_s) * t
+    elif spec.motion == "maytag":
+        yaw = motion.maytag_yaw(t, spec.maytag_positions, spec.maytag_dwell_s, np.radians(spec.maytag_turn_rate_deg_s))
+    elif spec.motion == "random-yaw":
+        yaw = motion.random_yaw(t, rng, spec.bandwidth, spec.duration_s)
+    elif spec.motion == "profile":
+        table = motion.load_profile(spec.profile)
+        r, p, y = motion.profile_attitude(t, table)
+        roll, pitch, yaw = roll + r, pitch + p, y - y[np.searchsorted(t, 0.0)]
+    else:  # pragma: no cover - validated by the spec
+        raise ValueError(spec.motion)
+    if spec.tilt_deg > 0:
+        rms = np.radians(spec.tilt_deg)
+        roll = roll + motion.random_tilt(t, rng, rms, spec.tilt_bandwidth_hz, spec.duration_s)
+        pitch = pitch + motion.random_tilt(t, rng, rms, spec.tilt_bandwidth_hz, spec.duration_s)
+    if spec.tilt_drift_deg_h:
+        pitch = pitch + np.radians(spec.tilt_drift_deg_h) / 3600.0 * t
+    return roll, pitch, heading0 + yaw
+
+
+def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noise, rng_drift):
+    """Measured = (1+s)·true + bias + GM + RRW + white. Returns (measured, constant bias, total bias over time)."""
+    n = true.shape[0]
+    b0 = np.asarray(e.bias) if e.bias is not None else rng_bias.standard_normal(3) * np.asarray(e.bias_sigma)
+    white = rng_noise.standard_normal((n, 3)) * (np.asarray(e.noise_density) / np.sqrt(dt))
+    drift = np.zeros((n, 3))
+    inst = np.asarray(e.instability)
+    if np.any(inst > 0):
+        tau = np.asarray(e.correlation_time)
+        phi = np.exp(-dt / tau)
+        w = rng_drift.standard_normal((n, 3))
+        x0 = rng_drift.standard_normal(3) * inst  # stationary start
+        for i in np.flatnonzero(inst > 0):
+            q = inst[i] * np.sqrt(1.0 - phi[i] ** 2)
+            drift[:, i], _ = lfilter([q], [1.0, -phi[i]], w[:, i], zi=[phi[i] * x0[i]])
+    K = np.asarray(e.random_walk)
+    if np.any(K > 0):
+        drift += np.cumsum(rng_drift.standard_normal((n, 3)) * (K * np.sqrt(dt)), axis=0)
+    bias_t = b0 + drift
+    measured = true * (1.0 + np.asarray(e.scale_factor)) + bias_t + white
+    measured[:, ~np.asarray(e.present)] = np.nan
+    return measured, b0, bias_t
+
+
+def generate(spec: ScenarioSpec, seed=0) -> tuple[ImuRecord, Truth]:
+    """Simulate one run of ``spec``. Same spec and seed → bit-identical arrays."""
+    ss = seed_sequence(seed)
+    rate = float(spec.rate_hz)
+    dt = 1.0 / rate
+    n = int(round(spec.duration_s * rate)) + 1
+    t_ext = np.arange(-1, n) * dt  # t_{−1} .. t_{n−1}: row k covers (t_{k−1}, t_k]
+    lat = spec.latitude
+    heading0 = np.radians(spec.heading_deg) if spec.heading_deg is not None else _child(ss, _HEADING).uniform(-np.pi, np.pi)
+    roll, pitch, yaw = attitude_profile(spec, t_ext, _child(ss, _MOTION), heading0)
+    q = quat_from_euler_zyx(roll, pitch, yaw)  # C_nb at t_{−1} .. t_{n−1}
+    q_earth = quat_from_rotvec(earth_rate_ned(lat) * dt)
+    prev, curr = q[:-1], q[1:]
+    omega = quat_to_rotvec(quat_mul(quat_mul(quat_conj(prev), q_earth), curr)) / dt  # ω_ib^b, mean over each interval
+    up_body = quat_rotate_inverse(q, -gravity_ned(lat))  # C_bn·(−g^n) at each attitude
+    f = 0.5 * (up_body[:-1] + up_body[1:])
+    sensor: SensorModel = spec.sensor_model()
+    gyro, gb0, gbt = _apply_errors(omega, sensor.gyro, dt, _child(ss, _GYRO_BIAS), _child(ss, _GYRO_NOISE), _child(ss, _GYRO_DRIFT))
+    if spec.vibration_m_s2 > 0:
+        f = f + _child(ss, _VIBRATION).standard_normal(f.shape) * spec.vibration_m_s2
+    accel, ab0, abt = _apply_errors(f, sensor.accel, dt, _child(ss, _ACCEL_BIAS), _child(ss, _ACCEL_NOISE), _child(ss, _ACCEL_DRIFT))
+    t = t_ext[1:]
+    record = ImuRecord(
+        time=t,
+        gyro=gyro,
+        accel=accel,
+        gyro_axes=sensor.gyro.present,
+        accel_axes=sensor.accel.present,
+        meta={"source": "northbench.scenarios", "rate_hz": rate},
+    )
+    truth = Truth(
+        time=t,
+        roll=roll[1:],
+        pitch=pitch[1:],
+        yaw=wrap_angle(yaw[1:]),
+        latitude=lat,
+        gyro_bias=gb0,
+        accel_bias=ab0,
+        gyro_bias_t=gbt,
+        accel_bias_t=abt,
+        gyro_scale=np.asarray(sensor.gyro.scale_factor),
+        accel_scale=np.asarray(sensor.accel.scale_factor),
+        sensor=sensor,
+        spec=spec.to_dict(),
+    )
+    return record, truth

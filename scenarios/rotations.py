@@ -1,0 +1,85 @@
+"""Vectorised unit-quaternion helpers (scalar-last [x, y, z, w], as scipy.spatial.transform).
+
+scipy's Rotation is the reference; these plain-numpy forms are used on per-sample hot paths, where
+they are several times faster on 10⁵ rotations. Tests check them against scipy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quat_from_euler_zyx(roll, pitch, yaw) -> np.ndarray:
+    """q(C_nb) for ZYX Euler angles (yaw about z, then pitch about y, then roll about x)."""
+    cr, sr = np.cos(0.5 * np.asarray(roll)), np.sin(0.5 * np.asarray(roll))
+    cp, sp = np.cos(0.5 * np.asarray(pitch)), np.sin(0.5 * np.asarray(pitch))
+    cy, sy = np.cos(0.5 * np.asarray(yaw)), np.sin(0.5 * np.asarray(yaw))
+    return np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )
+
+
+def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product p ⊗ q (rotation p then q in the body: C_p · C_q)."""
+    px, py, pz, pw = np.moveaxis(np.asarray(p), -1, 0)
+    qx, qy, qz, qw = np.moveaxis(np.asarray(q), -1, 0)
+    return np.stack(
+        [
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+            pw * qw - px * qx - py * qy - pz * qz,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    q = np.array(q, dtype=float, copy=True)
+    q[..., :3] *= -1.0
+    return q
+
+
+def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
+    """Exp map: rotation vector (rad) → unit quaternion; accurate for tiny angles."""
+    v = np.asarray(v, dtype=float)
+    th = np.linalg.norm(v, axis=-1)
+    half = 0.5 * th
+    # sin(θ/2)/θ with a Taylor series near zero
+    small = th < 1e-4
+    k = np.where(small, 0.5 - th**2 / 48.0, np.sin(half) / np.where(small, 1.0, th))
+    return np.concatenate([v * k[..., None], np.cos(half)[..., None]], axis=-1)
+
+
+def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """Log map: unit quaternion → rotation vector (rad), shortest rotation."""
+    q = np.asarray(q, dtype=float)
+    q = np.where(q[..., 3:4] < 0, -q, q)
+    s = np.linalg.norm(q[..., :3], axis=-1)
+    th = 2.0 * np.arctan2(s, q[..., 3])
+    small = s < 1e-8
+    k = np.where(small, 2.0 / np.where(q[..., 3] == 0, 1.0, q[..., 3]), th / np.where(small, 1.0, s))
+    return q[..., :3] * k[..., None]
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def quat_rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """C_qᵀ · v (vector in the rotated frame's coordinates) for each q."""
+    return np.einsum("...ji,...j->...i", quat_to_matrix(q), np.broadcast_to(v, np.shape(q)[:-1] + (3,)))
