@@ -1,0 +1,61 @@
+"""``coarse``: analytic static alignment (the paper's eq. 1 generalised).
+
+Over an averaging window the mean specific force gives roll and pitch; the mean gyro vector,
+levelled, gives the horizontal Earth rate, and heading is atan2(−ω_E', ω_N') of its levelled
+components. Needs two horizontal gyros (spatial only) and a static platform: motion breaks it
+(declared expected failure "rotating"). 1σ from the noise model: the bias prior and the ARW over
+the window, σ_ψ² = (σ_b² + N²/T) / Ω_h², plus the levelling term from the accelerometer bias.
+The gyro bias cannot be separated from the Earth rate: it is reported as 0 with its prior σ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
+from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+
+from .base import Estimate, EstimateBuilder, Estimator, Problem
+
+
+class Coarse(Estimator):
+    name = "coarse"
+    version = "1.0"
+    models = ("spatial",)
+    summary = "analytic static alignment: levelling from mean specific force, heading from the levelled mean gyro (eq. 1)"
+    online = True
+    expected_failures = {"rotating": "assumes a static platform: any turn during the window corrupts the mean gyro vector"}
+
+    def __init__(self, *, window_s=None):
+        self.window_s = window_s  # averaging window (s) ending at each evaluation time; None: all data so far
+
+    def _align(self, problem: Problem) -> Estimate:
+        rec, lat, sensor = problem.record, problem.latitude, problem.sensor
+        t = rec.time
+        dt = np.diff(t, prepend=t[0])
+        dt[0] = 0.0  # row 0 covers the interval before t0
+        cg = np.cumsum(rec.gyro * dt[:, None], axis=0)
+        ca = np.cumsum(rec.accel * dt[:, None], axis=0)
+        Om_h = OMEGA_IE * np.cos(lat)
+        N = np.asarray(sensor.gyro.noise_density, dtype=float)
+        sb = np.asarray(sensor.gyro.bias_sigma, dtype=float)
+        sa = np.asarray(sensor.accel.bias_sigma, dtype=float)
+        g = normal_gravity(lat)
+        out = EstimateBuilder(problem.eval_times, {"window_s": self.window_s})
+        for te in problem.eval_times:
+            k = int(np.searchsorted(t, te + 1e-9, side="right") - 1)
+            j = 0 if self.window_s is None else int(np.searchsorted(t, t[k] - self.window_s, side="left"))
+            T = t[k] - t[j]
+            if T <= 0:
+                out.add(0.0, np.inf, 0.0, np.inf, np.zeros(3), sb)
+                continue
+            w = (cg[k] - cg[j]) / T
+            f = (ca[k] - ca[j]) / T
+            roll, pitch = level_from_specific_force(f)
+            C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)
+            wl = C_lev @ w
+            psi = np.arctan2(-wl[1], wl[0])
+            var = (np.mean(sb[:2] ** 2) + np.mean(N[:2] ** 2) / T) / Om_h**2 + (np.mean(sa[:2]) / g * np.tan(lat)) ** 2
+            s = float(np.sqrt(var))
+            out.add(psi, s, psi, s, np.zeros(3), sb)
+        return out.build()

@@ -1,0 +1,128 @@
+"""``isam2``: incremental smoothing (gtsam ISAM2) over the preintegral pose graph, estimate after each bin.
+
+The same factors as ``lm`` (``spatial_graph``): zeroth-order compensation through gtsam's AHRSFactor
+with omegaCoriolis, exact compensation through the inertial-frame formulation (stock AHRSFactor with
+zero omegaCoriolis and a levelling reference turning with the Earth). Bias is a variable; ISAM2 uses
+QR factorisation (Cholesky raises IndeterminateSystemException while heading is barely observable).
+
+Convergence from any initial heading: ISAM2 starts with heading 0. Gauss–Newton cannot leave the
+antipode of the true heading (the Earth-rate gradient vanishes there), so at checkpoints (every
+``check_every_s`` of data until the heading σ falls below ``settle_sigma_deg``) a coarse multi-start
+search (the one ``lm`` uses) runs on the data so far; if its heading disagrees with ISAM2's by more
+than 3σ the smoother is rebuilt from that solution. This is online: it uses only the data so far.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
+from .lm import coarse_heading_search, node_at, spatial_noise
+from .preintegration import preintegrate
+from .spatial_graph import B, R, SpatialFactors
+
+
+class ISAM2Smoother(Estimator):
+    name = "isam2"
+    version = "1.0"
+    models = ("spatial",)
+    online = True
+    summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
+
+    def __init__(
+        self,
+        *,
+        compensation="exact",
+        bin_s=1.0,
+        relinearize_threshold=1e-3,
+        relinearize_skip=1,
+        check_every_s=60.0,
+        settle_sigma_deg=5.0,
+        starts=4,
+        coarse_bin_s=10.0,
+        extra_iterations=2,
+    ):
+        self.compensation = compensation
+        self.bin_s = bin_s
+        self.relinearize_threshold = relinearize_threshold
+        self.relinearize_skip = relinearize_skip
+        self.check_every_s = check_every_s
+        self.settle_sigma_deg = settle_sigma_deg
+        self.starts = starts
+        self.coarse_bin_s = coarse_bin_s
+        self.extra_iterations = extra_iterations
+
+    def _new_isam(self) -> gtsam.ISAM2:
+        p = gtsam.ISAM2Params()
+        p.setFactorization("QR")
+        p.setRelinearizeThreshold(self.relinearize_threshold)
+        p.relinearizeSkip = int(self.relinearize_skip)
+        return gtsam.ISAM2(p)
+
+    def _rebuild(self, F: SpatialFactors, C0, bias, k_end: int) -> gtsam.ISAM2:
+        """A fresh ISAM2 holding all factors up to node k_end, linearised at the propagated C0, bias."""
+        isam = self._new_isam()
+        isam.update(F.graph(k_end), F.initial_values(C0, bias, k_end))
+        return isam
+
+    def _align(self, problem: Problem) -> Estimate:
+        rec, lat, sensor = problem.record, problem.latitude, problem.sensor
+        N, vrw = spatial_noise(sensor)
+        bins = preintegrate(rec, self.bin_s, gyro_noise_density=N, accel_noise_density=vrw)
+        F = SpatialFactors(bins, lat, sensor, self.compensation)
+        out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
+        eval_nodes = [max(node_at(bins.node_time, te), 1) for te in problem.eval_times]
+        first = max(min(2, bins.K), 1)  # start once two levelling factors exist
+        isam = self._rebuild(F, F.level_attitude(0.0), np.zeros(3), first)
+        settled = False
+        next_check = bins.node_time[0] + self.check_every_s
+        ei = 0
+        while ei < len(eval_nodes) and eval_nodes[ei] <= first:
+            self._report(out, F, isam, eval_nodes[ei])
+            ei += 1
+        for k in range(first, bins.K):
+            Rk = isam.calculateEstimateRot3(R(k)).matrix()
+            b = np.asarray(isam.calculateEstimateVector(B))
+            g = gtsam.NonlinearFactorGraph()
+            g.add(F.gyro(k))
+            g.add(F.level(k))
+            v = gtsam.Values()
+            v.insert(R(k + 1), gtsam.Rot3(F.step(k, Rk, b)))
+            isam.update(g, v)
+            t_now = bins.node_time[k + 1]
+            if not settled and (t_now >= next_check or k + 1 == bins.K):
+                next_check = t_now + self.check_every_s
+                isam, settled = self._check(F, isam, rec, lat, sensor, k + 1)
+            while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
+                self._report(out, F, isam, eval_nodes[ei])
+                ei += 1
+        return out.build()
+
+    def _check(self, F, isam, rec, lat, sensor, k_end):
+        """Compare with a global multi-start on the data so far; rebuild when it disagrees."""
+        C0 = F.nav_attitude(0, isam.calculateEstimateRot3(R(0)))
+        h, s = heading_with_sigma(C0, _cov(isam, R(0)))
+        Cg, bg, _ = coarse_heading_search(rec, lat, sensor, F.bins.node_time[k_end], self.coarse_bin_s, self.starts)
+        hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
+        d = abs(np.angle(np.exp(1j * (hg - h))))
+        if np.isfinite(s) and d > 3.0 * s:
+            isam = self._rebuild(F, Cg, bg, k_end)
+            h, s = heading_with_sigma(F.nav_attitude(0, isam.calculateEstimateRot3(R(0))), _cov(isam, R(0)))
+        return isam, bool(np.isfinite(s) and s < np.radians(self.settle_sigma_deg))
+
+    def _report(self, out: EstimateBuilder, F: SpatialFactors, isam, k: int):
+        for _ in range(self.extra_iterations):  # relinearise what the last updates moved
+            isam.update()
+        R0, Rk = isam.calculateEstimateRot3(R(0)), isam.calculateEstimateRot3(R(k))
+        h0, s0 = heading_with_sigma(F.nav_attitude(0, R0), _cov(isam, R(0)))
+        hk, sk = heading_with_sigma(F.nav_attitude(k, Rk), _cov(isam, R(k)))
+        cb = _cov(isam, B)
+        out.add(hk, sk, h0, s0, isam.calculateEstimateVector(B), np.sqrt(np.abs(np.diag(cb))))
+
+
+def _cov(isam, key) -> np.ndarray:
+    try:
+        return isam.marginalCovariance(key)
+    except RuntimeError:
+        return np.full((3, 3), np.inf)

@@ -1,0 +1,121 @@
+"""The planar measurement model (the paper's §V, eq. 12–16) as a least-squares problem.
+
+A level platform turning about the vertical, one horizontal gyro (x) and one yaw gyro (z). Unknowns:
+heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (DESIGN.md):
+
+- yaw:        ψ_{k+1} − ψ_k = ∫ω_z dτ + Ω sin L·Δt − b_z·Δt        (σ = N_z √Δt)
+- horizontal: Z_k = ∫ω_x dτ = Ω_h cos ψ_k·Δt + b_x·Δt               (zeroth order, eq. 14)
+              Z_k = Ω_h [cos ψ_k·C_k − sin ψ_k·S_k] + b_x·Δt         (exact; C_k, S_k from the yaw gyro)
+  with σ = N_x √Δt; plus the turn-on priors on b_x and b_z.
+
+Solved by scipy.optimize.least_squares (trust-region reflective, sparse Jacobian) from a multi-start
+over the initial heading.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+from scipy.sparse.linalg import splu
+
+from scenarios.earth import OMEGA_IE
+
+from .base import Estimate, EstimateBuilder, Problem
+from .preintegration import preintegrate
+
+
+class PlanarProblem:
+    def __init__(self, problem: Problem, compensation: str, bin_s: float):
+        if compensation not in ("exact", "zeroth"):
+            raise ValueError(f"compensation must be 'exact' or 'zeroth', got {compensation!r}")
+        self.problem = problem
+        self.compensation = compensation
+        rec, lat, s = problem.record, problem.latitude, problem.sensor
+        self.Om_h = OMEGA_IE * np.cos(lat)
+        self.Om_v = OMEGA_IE * np.sin(lat)
+        N = np.asarray(s.gyro.noise_density, dtype=float)
+        self.Nx, self.Nz = max(N[0], 1e-15), max(N[2], 1e-15)
+        sb = np.maximum(np.asarray(s.gyro.bias_sigma, dtype=float), 1e-12)
+        self.sbx, self.sbz = sb[0], sb[2]
+        self.bins = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v)
+
+    # x = [ψ_0 .. ψ_K, b_x, b_z]
+    def residuals(self, x, K):
+        b = self.bins
+        psi, bx, bz = x[: K + 1], x[K + 1], x[K + 2]
+        dt = b.dt[:K]
+        ry = (psi[1:] - psi[:-1] - (b.dpsi[:K] + self.Om_v * dt - bz * dt)) / (self.Nz * np.sqrt(dt))
+        c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
+        if self.compensation == "exact":
+            pred = self.Om_h * (c * b.C[:K] - s * b.S[:K]) + bx * dt
+        else:
+            pred = self.Om_h * c * dt + bx * dt
+        rh = (b.Z[:K] - pred) / (self.Nx * np.sqrt(dt))
+        return np.concatenate([ry, rh, [bx / self.sbx, bz / self.sbz]])
+
+    def jacobian(self, x, K):
+        b = self.bins
+        psi = x[: K + 1]
+        dt = b.dt[:K]
+        wy = 1.0 / (self.Nz * np.sqrt(dt))
+        wh = 1.0 / (self.Nx * np.sqrt(dt))
+        c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
+        if self.compensation == "exact":
+            dpred = self.Om_h * (-s * b.C[:K] - c * b.S[:K])
+        else:
+            dpred = -self.Om_h * s * dt
+        k = np.arange(K)
+        nx = K + 3
+        rows = np.concatenate([k, k, k, K + k, K + k, [2 * K, 2 * K + 1]])
+        cols = np.concatenate([k + 1, k, np.full(K, K + 2), k, np.full(K, K + 1), [K + 1, K + 2]])
+        vals = np.concatenate([wy, -wy, wy * dt, -wh * dpred, -wh * dt, [1.0 / self.sbx, 1.0 / self.sbz]])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * K + 2, nx))
+
+    def initial(self, psi0, K, bx=0.0, bz=0.0):
+        b = self.bins
+        rel = np.concatenate([[0.0], np.cumsum(b.dpsi[:K] + self.Om_v * b.dt[:K] - bz * b.dt[:K])])
+        return np.concatenate([psi0 + rel, [bx, bz]])
+
+    def solve(self, x0, K):
+        res = least_squares(
+            self.residuals, x0, jac=self.jacobian, args=(K,), method="trf", x_scale="jac",
+            tr_solver="lsmr", tr_options={"atol": 1e-12, "btol": 1e-12}, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200,
+        )
+        return res.x, float(res.cost)
+
+    def covariance_terms(self, x, K):
+        """(σ ψ_0, σ ψ_K, σ b_x, σ b_z) from the Gauss–Newton information JᵀJ at x."""
+        J = self.jacobian(x, K)
+        H = (J.T @ J).tocsc()
+        nx = K + 3
+        E = np.zeros((nx, 4))
+        E[0, 0] = E[K, 1] = E[K + 1, 2] = E[K + 2, 3] = 1.0
+        d = np.sqrt(H.diagonal())
+        Hs = sp.diags(1 / d) @ H @ sp.diags(1 / d)
+        try:
+            X = splu(Hs.tocsc()).solve(E / d[:, None])
+            var = np.einsum("ij,ij->j", E / d[:, None], X)
+        except RuntimeError:
+            var = np.full(4, np.inf)
+        return np.sqrt(np.where(var > 0, var, np.inf))
+
+    def solve_batch(self, starts: int) -> Estimate:
+        b = self.bins
+        out = EstimateBuilder(self.problem.eval_times, {"compensation": self.compensation, "model": "planar"})
+        prev = None
+        for te in self.problem.eval_times:
+            K = int(max(np.searchsorted(b.node_time, te + 1e-9, side="right") - 1, 1))
+            K = min(K, b.K)
+            cands = [self.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
+            if prev is not None:
+                px, pK = prev
+                xw = self.initial(0.0, K, px[pK + 1], px[pK + 2])
+                xw[: pK + 1] = px[: pK + 1]
+                xw[pK + 1 : K + 1] = px[pK] + (xw[pK + 1 : K + 1] - xw[pK])
+                cands.append(xw)
+            best = min((self.solve(x0, K) for x0 in cands), key=lambda r: r[1])[0]
+            prev = (best, K)
+            s0, sK, sbx, sbz = self.covariance_terms(best, K)
+            out.add(best[K], sK, best[0], s0, [best[K + 1], 0.0, best[K + 2]], [sbx, np.inf, sbz])
+        return out.build()

@@ -1,0 +1,131 @@
+"""Factors of the spatial measurement model for gtsam (shared by ``lm`` and ``isam2``).
+
+Variables: one Rot3 per bin node (key r_k) and a constant gyro bias triad (key b_0, a Vector3 in rad/s).
+Factors: the turn-on bias prior; per bin an AHRSFactor (gyro preintegral with its bias Jacobian and
+covariance); per bin a levelling AttitudeFactorRot3 (accelerometer "up" in the bin-start body frame
+against the reference "up"). Nothing carries absolute heading.
+
+Two Earth-rate compensations:
+
+- ``exact``: attitudes relative to the navigation frame frozen at t0 (an inertial frame over the
+  record). The gyro then measures the rotation directly, so the AHRSFactor needs no Earth-rate term
+  (omegaCoriolis = 0) and loses nothing however long the bin; the Earth rate moves into the levelling
+  reference, "up" at time t being Exp(ω_ie^n·t)·(−ẑ) (PSINS's aligni0 idea). C_nb(t) = Exp(−ω_ie^n t)·R(t).
+- ``zeroth``: attitudes C_nb in the local navigation frame; the AHRSFactor subtracts the Earth rate
+  with gtsam's zeroth-order term Δt·R_iᵀ·ω_ie^n (the paper's eq. 14), whose error grows with bin
+  length and rotation during the bin (the paper's "integration limit").
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from scenarios.earth import earth_rate_ned, level_from_specific_force
+from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+from scenarios.sensors import SensorModel
+
+from .preintegration import Bins
+
+COMPENSATIONS = ("exact", "zeroth")
+
+
+def R(k: int) -> int:
+    return gtsam.symbol("r", int(k))
+
+
+B = gtsam.symbol("b", 0)
+
+
+def _exp(w: np.ndarray) -> np.ndarray:
+    return gtsam.Rot3.Expmap(np.asarray(w, dtype=float)).matrix()
+
+
+class SpatialFactors:
+    """Builds the factors of the spatial model over preintegrated ``bins``."""
+
+    def __init__(self, bins: Bins, latitude: float, sensor: SensorModel, compensation: str = "exact"):
+        if compensation not in COMPENSATIONS:
+            raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
+        self.bins = bins
+        self.compensation = compensation
+        self.omega = earth_rate_ned(latitude)
+        self.t0 = float(bins.node_time[0])
+        p = gtsam.PreintegratedRotationParams()
+        p.setGyroscopeCovariance(np.diag(np.asarray(sensor.gyro.noise_density, dtype=float) ** 2))
+        p.setOmegaCoriolis(self.omega if compensation == "zeroth" else np.zeros(3))
+        self.params = p
+        sb = np.maximum(np.asarray(sensor.gyro.bias_sigma, dtype=float), 1e-12)
+        self.bias_sigma = sb
+        self._pims = [
+            gtsam.PreintegratedAhrsMeasurements(p, bins.bias_hat, float(bins.dt[k]), gtsam.Rot3(bins.dR[k]), bins.J[k], bins.cov[k])
+            for k in range(bins.K)
+        ]
+        if compensation == "exact":
+            up_ref = -np.array([_exp(self.omega * (tm - self.t0))[:, 2] for tm in bins.t_mid])
+        else:
+            up_ref = np.tile([0.0, 0.0, -1.0], (bins.K, 1))
+        self._level = [
+            gtsam.AttitudeFactorRot3(
+                R(k), gtsam.Unit3(up_ref[k]), gtsam.noiseModel.Isotropic.Sigma(2, float(bins.up_sigma[k])), gtsam.Unit3(bins.up[k])
+            )
+            for k in range(bins.K)
+        ]
+
+    # --- factors ---------------------------------------------------------------------------------
+    def bias_prior(self):
+        return gtsam.PriorFactorVector(B, self.bins.bias_hat * 0.0, gtsam.noiseModel.Diagonal.Sigmas(self.bias_sigma))
+
+    def gyro(self, k: int):
+        return gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k])
+
+    def level(self, k: int):
+        return self._level[k]
+
+    def graph(self, k_end: int) -> gtsam.NonlinearFactorGraph:
+        """All factors using nodes 0..k_end."""
+        g = gtsam.NonlinearFactorGraph()
+        g.add(self.bias_prior())
+        for k in range(k_end):
+            g.add(self.gyro(k))
+            g.add(self.level(k))
+        return g
+
+    # --- frames and values -----------------------------------------------------------------------
+    def frame_to_nav(self, k: int) -> np.ndarray:
+        """Matrix taking a graph attitude at node k to C_nb."""
+        if self.compensation == "exact":
+            return _exp(self.omega * (self.bins.node_time[k] - self.t0)).T
+        return np.eye(3)
+
+    def nav_attitude(self, k: int, rot: gtsam.Rot3) -> np.ndarray:
+        return self.frame_to_nav(k) @ rot.matrix()
+
+    def from_nav(self, k: int, C_nb: np.ndarray) -> gtsam.Rot3:
+        return gtsam.Rot3(self.frame_to_nav(k).T @ C_nb)
+
+    def step(self, k: int, Rk: np.ndarray, bias: np.ndarray) -> np.ndarray:
+        """Graph attitude at node k+1 from node k by the bias-corrected preintegral."""
+        b = self.bins
+        dR = b.dR[k] @ _exp(b.J[k] @ (np.asarray(bias) - b.bias_hat))
+        if self.compensation == "exact":
+            return Rk @ dR
+        return _exp(-self.omega * b.dt[k]) @ Rk @ dR
+
+    def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, values: gtsam.Values | None = None, k_start: int = 0, Rstart=None):
+        """Values for nodes k_start..k_end propagated from C0 (C_nb at node 0) or from Rstart at k_start."""
+        v = values if values is not None else gtsam.Values()
+        Rk = self.from_nav(0, C0).matrix() if Rstart is None else np.asarray(Rstart)
+        for k in range(k_start, k_end + 1):
+            if not v.exists(R(k)):
+                v.insert(R(k), gtsam.Rot3(Rk))
+            if k < k_end:
+                Rk = self.step(k, Rk, bias)
+        if not v.exists(B):
+            v.insert(B, np.asarray(bias, dtype=float))
+        return v
+
+    def level_attitude(self, heading: float, k: int = 0) -> np.ndarray:
+        """C_nb at node k from the levelling of bin k and a given heading."""
+        roll, pitch = level_from_specific_force(self.bins.up[min(k, self.bins.K - 1)])
+        return quat_to_matrix(quat_from_euler_zyx(roll, pitch, heading))
