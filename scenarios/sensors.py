@@ -173,3 +173,24 @@ def sensor_model(grade: str) -> SensorModel:
     worst = max(parts, key=lambda p: p.accel.noise_density[0]).accel
     src = ", ".join(f"{a}: {axes[a]}" for a in "xyz")
     return SensorModel(name=key if key in MIXES else f"mix({src})", gyro=gyro, accel=worst, source=GRADE_SOURCES.get(key, src))
+
+
+def white_noise_from_samples(x: np.ndarray, dt: float) -> np.ndarray:
+    """Noise density per column (unit·√s) from first differences, robust to slow motion and outliers.
+
+    For white noise of per-sample σ, consecutive differences have σ√2; σ = 1.4826·MAD(Δx)/√2 and the
+    density is σ·√dt.
+    """
+    d = np.diff(np.asarray(x, dtype=float), axis=0)
+    mad = np.nanmedian(np.abs(d - np.nanmedian(d, axis=0)), axis=0)
+    return 1.4826 * mad / np.sqrt(2.0) * np.sqrt(dt)
+
+
+def sensor_model_from_record(record, gyro_bias_sigma: float, accel_bias_sigma: float, name: str = "from-data") -> SensorModel:
+    """A noise model measured from the record itself (ARW and VRW from sample scatter), with the given bias priors."""
+    dt = record.dt
+    N = np.nan_to_num(white_noise_from_samples(record.gyro, dt), nan=0.0)
+    V = np.nan_to_num(white_noise_from_samples(record.accel, dt), nan=0.0)
+    gyro = TriadErrors(bias_sigma=gyro_bias_sigma, noise_density=np.maximum(N, 1e-12), present=record.gyro_axes)
+    accel = TriadErrors(bias_sigma=accel_bias_sigma, noise_density=np.maximum(V, 1e-12), present=record.accel_axes)
+    return SensorModel(name=name, gyro=gyro, accel=accel, source="white noise measured from the log's sample-to-sample scatter")

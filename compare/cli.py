@@ -1,0 +1,335 @@
+"""The ``northbench`` command line: simulate, align, list, run, report.
+
+Errors anywhere: one line on stderr, exit status 2, no traceback (``--debug`` shows it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+EXIT_USAGE = 2
+UNOBSERVABLE_DEG = 30.0  # a heading 1σ beyond this is reported as "not observable from these data"
+DEFAULT_GYRO_BIAS_PRIOR_DEG_H = 10.0
+DEFAULT_ACCEL_BIAS_PRIOR_MG = 1.0
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse prints a multi-line usage otherwise)
+        raise CLIError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _float_in(lo, hi, what):
+    def conv(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}") from None
+        if not (np.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"expected {what} in [{lo:g}, {hi:g}], got {s}")
+        return v
+
+    return conv
+
+
+# ---------------------------------------------------------------------------------------------------
+def cmd_simulate(a) -> int:
+    from scenarios import ScenarioSpec, generate
+    from scenarios.logio import write_log
+
+    from .truthfile import truth_document, truth_path, write_truth
+
+    data: dict = {}
+    if a.spec:
+        data.update(_read_toml(a.spec).get("scenario", None) or _read_toml(a.spec))
+    flags = {
+        "motion": a.motion,
+        "yaw_rate_deg_s": a.yaw_rate,
+        "bandwidth": a.bandwidth,
+        "tilt_deg": a.tilt,
+        "grade": a.grade,
+        "latitude_deg": a.latitude,
+        "heading_deg": a.heading,
+        "duration_s": a.duration,
+        "rate_hz": a.rate_hz,
+        "gyro_axes": a.gyro_axes,
+    }
+    data.update({k: v for k, v in flags.items() if v is not None})
+    spec = ScenarioSpec.from_mapping(data, where=a.spec or "simulate")
+    out = Path(a.output)
+    if out.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise CLIError(f"{out}: expected an output path ending in .csv or .parquet")
+    record, truth = generate(spec, a.seed)
+    doc = truth_document(truth, a.seed)  # everything computed before anything is written
+    write_log(record, out, frame=a.frame, increments=a.increments)
+    write_truth(out, doc)
+    if not a.quiet:
+        c0 = doc["crlb_heading_deg"]
+        print(
+            f"wrote {out} ({record.n} samples, {record.duration:g} s at {spec.rate_hz:g} Hz) and {truth_path(out)}; "
+            f"heading {doc['heading0_deg']:.3f} deg, bound {('%.4f deg' % c0) if c0 is not None else 'unobservable'}"
+        )
+    return 0
+
+
+def _read_toml(path) -> dict:
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise CLIError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise CLIError(f"{path}: not valid TOML ({e})") from None
+
+
+# ---------------------------------------------------------------------------------------------------
+def _align_sensor(a, record):
+    from scenarios import units as u
+    from scenarios.sensors import SensorModel, TriadErrors, sensor_model, sensor_model_from_record
+
+    if a.grade and (a.gyro_arw is not None or a.gyro_bias_sigma is not None):
+        raise CLIError("align: give --grade or --gyro-arw/--gyro-bias-sigma, not both")
+    if a.grade:
+        try:
+            base = sensor_model(a.grade)
+        except ValueError as e:
+            raise CLIError(f"align: --grade: {e}") from None
+        import dataclasses
+
+        return SensorModel(
+            base.name,
+            dataclasses.replace(base.gyro, present=record.gyro_axes),
+            dataclasses.replace(base.accel, present=record.accel_axes),
+            base.source,
+        )
+    bias = a.gyro_bias_sigma if a.gyro_bias_sigma is not None else DEFAULT_GYRO_BIAS_PRIOR_DEG_H
+    m = sensor_model_from_record(record, u.deg_h_to_rad_s(bias), u.mg_to_m_s2(DEFAULT_ACCEL_BIAS_PRIOR_MG))
+    if a.gyro_arw is not None:
+        m = SensorModel(m.name, TriadErrors(**{**m.gyro.__dict__, "noise_density": u.deg_rt_h_to_rad_rt_s(a.gyro_arw)}), m.accel, m.source)
+    return m
+
+
+def cmd_align(a) -> int:
+    from estimators import registry
+    from estimators.base import UnsupportedInput
+    from scenarios import units as u
+    from scenarios.logio import read_log
+
+    if abs(a.latitude) > 89.0:
+        raise CLIError(f"align: --latitude {a.latitude:g}: within 1 deg of a pole the horizontal Earth rate vanishes and heading is unobservable")
+    params = {}
+    if a.bin is not None:
+        params["bin_s"] = a.bin
+    if a.compensation is not None:
+        params["compensation"] = a.compensation
+    name = a.estimator or registry.DEFAULT
+    est = registry.make(name, **params)
+    if "bin_s" in est.get_params() and a.bin is not None and not (0.01 <= a.bin <= 60):
+        raise CLIError(f"align: --bin {a.bin:g}: expected a bin length in [0.01, 60] s")
+    record = read_log(a.log, frame=a.frame, increments=a.increments, gyro_units=a.gyro_units)
+    bin_s = est.get_params().get("bin_s", 0.0) or 0.0
+    if record.duration < max(bin_s, 2 * record.dt):
+        raise CLIError(f"{a.log}: the log spans {record.duration:.3g} s, shorter than one bin of {bin_s:g} s")
+    sensor = _align_sensor(a, record)
+    try:
+        e = est.align(record, np.radians(a.latitude), sensor)
+    except UnsupportedInput as err:
+        raise CLIError(f"{a.log}: {name}: {err}") from None
+    last = e.last()
+    deg = np.degrees
+    sig0, sig = deg(last["initial_heading_sigma"]), deg(last["heading_sigma"])
+    observable = bool(np.isfinite(sig0) and sig0 <= UNOBSERVABLE_DEG)
+    msg = (
+        "heading determined from the Earth rate"
+        if observable
+        else f"heading is not observable from these data (1-sigma {sig0:.3g} deg > {UNOBSERVABLE_DEG:g} deg): "
+        "the gyros cannot separate the Earth rate from their bias; a longer record, rotation (carousel/maytag) "
+        "or a better gyro would help"
+    )
+    res = {
+        "estimator": name,
+        "heading_deg": float(deg(last["heading"])),
+        "heading_sigma_deg": _finite_or_none(sig),
+        "initial_heading_deg": float(deg(last["initial_heading"])),
+        "initial_heading_sigma_deg": _finite_or_none(sig0),
+        "gyro_bias_deg_h": [float(x) for x in u.rad_s_to_deg_h(last["gyro_bias"])],
+        "gyro_bias_sigma_deg_h": [_finite_or_none(x) for x in u.rad_s_to_deg_h(last["gyro_bias_sigma"])],
+        "time_s": last["time"],
+        "latitude_deg": a.latitude,
+        "observable": observable,
+        "message": msg,
+        "params": {k: v for k, v in est.get_params().items()},
+        "sensor": sensor.name,
+    }
+    if a.json:
+        print(json.dumps(res))
+    else:
+        b = ", ".join(f"{x:.4g}" for x in res["gyro_bias_deg_h"])
+        print(f"{a.log}: {name}, t = {last['time']:.6g} s")
+        print(f"  heading          {res['heading_deg']:9.4f} deg  (1-sigma {sig:.4g} deg)")
+        print(f"  initial heading  {res['initial_heading_deg']:9.4f} deg  (1-sigma {sig0:.4g} deg)")
+        print(f"  gyro bias        [{b}] deg/h")
+        print(f"  {msg}")
+    return 0
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+# ---------------------------------------------------------------------------------------------------
+def cmd_list(a) -> int:
+    what = a.what
+    if what in ("estimators", "all"):
+        from estimators import registry
+
+        print("estimators:")
+        rows = []
+        for name in registry.names():
+            try:
+                cls = registry.load(name)
+                rows.append((name, cls.version, "/".join(cls.models), cls.summary))
+            except Exception as e:  # a broken plug-in must not break the listing
+                rows.append((name, "?", "?", f"(cannot load: {e})"))
+        w = max(len(r[0]) for r in rows)
+        for r in rows:
+            print(f"  {r[0]:<{w}}  {r[1]:<6} {r[2]:<15} {r[3]}")
+    if what in ("grades", "all"):
+        from scenarios.sensors import GRADE_SOURCES, grade_names
+
+        print("grades:")
+        for g in grade_names():
+            print(f"  {g:<12} {GRADE_SOURCES.get(g, '')}")
+    if what in ("scenarios", "motions", "all"):
+        from scenarios import MOTIONS
+
+        print("scenario families (motions): " + ", ".join(MOTIONS))
+    if what in ("campaigns", "reports", "all"):
+        root = Path(__file__).resolve().parent.parent / "reports"
+        tomls = sorted(p.stem for p in root.glob("*.toml")) if root.is_dir() else []
+        print(("campaigns and reports (reports/*.toml): " + ", ".join(tomls)) if tomls else "campaigns and reports: none found")
+    return 0
+
+
+def cmd_run(a) -> int:
+    from .runner import run_command
+
+    return run_command(a)
+
+
+def cmd_report(a) -> int:
+    from .report import report_command
+
+    return report_command(a)
+
+
+# ---------------------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="northbench", description="Gyrocompassing comparison suite: filters against smoothers, judged by the Cramér–Rao bound.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    s = sub.add_parser("simulate", help="simulate an IMU log and its truth (LOG.truth.json)")
+    s.add_argument("-o", "--output", required=True, help="output log path (.csv or .parquet)")
+    s.add_argument("--spec", help="scenario spec TOML (a [scenario] table or top-level keys); flags override it")
+    s.add_argument("--motion", help="static, carousel, maytag, random-yaw or profile")
+    s.add_argument("--yaw-rate", type=float, help="carousel yaw rate, deg/s")
+    s.add_argument("--bandwidth", type=float, help="random-yaw bandwidth parameter 0..10")
+    s.add_argument("--tilt", type=float, help="random tilt RMS amplitude, deg")
+    s.add_argument("--grade", help="sensor grade (northbench list grades) or a mix 'xy=G1,z=G2'")
+    s.add_argument("--latitude", type=float, help="latitude, deg")
+    s.add_argument("--heading", type=float, help="initial heading, deg clockwise from north (default: random)")
+    s.add_argument("--duration", type=float, help="duration, s")
+    s.add_argument("--rate-hz", type=float, help="sample rate, Hz")
+    s.add_argument("--gyro-axes", help="present gyro axes, e.g. xyz or xz (the paper's single horizontal gyro)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--frame", default="FRD", help="body frame of the written log: FRD, RFU or FLU")
+    s.add_argument("--increments", action="store_true", help="write delta-angle / delta-velocity increments")
+    s.add_argument("-q", "--quiet", action="store_true")
+    s.set_defaults(func=cmd_simulate)
+
+    al = sub.add_parser("align", help="align (find heading) on an IMU log")
+    al.add_argument("log", help="IMU log (.csv or .parquet): time, gyro_x..z (rad/s), accel_x..z (m/s^2)")
+    al.add_argument("--latitude", required=True, type=_float_in(-90, 90, "a latitude in degrees"), help="latitude, deg")
+    al.add_argument("--estimator", help="estimator name (northbench list estimators); default the best smoother")
+    al.add_argument("--bin", type=_float_in(0.01, 60, "a bin length in seconds"), help="preintegral bin length, s")
+    al.add_argument("--compensation", choices=["exact", "zeroth"], help="Earth-rate compensation")
+    al.add_argument("--frame", default="FRD", help="body frame of the log: FRD, RFU or FLU")
+    al.add_argument("--increments", action="store_true", help="the log holds delta-angles (rad) and delta-velocities (m/s)")
+    al.add_argument("--gyro-units", default="rad/s", choices=["rad/s", "deg/s"], help="units of the gyro columns")
+    al.add_argument("--grade", help="sensor grade for the noise model (default: noise measured from the log)")
+    al.add_argument("--gyro-arw", type=_float_in(0, 1e3, "an angle random walk in deg/rt-h"), help="gyro ARW, deg/rt-h")
+    al.add_argument("--gyro-bias-sigma", type=_float_in(0, 1e6, "a bias sigma in deg/h"), help=f"gyro turn-on bias prior 1-sigma, deg/h (default {DEFAULT_GYRO_BIAS_PRIOR_DEG_H:g})")
+    al.add_argument("--json", action="store_true", help="print one JSON object")
+    al.set_defaults(func=cmd_align)
+
+    li = sub.add_parser("list", help="list estimators, grades, scenario families, campaigns and reports")
+    li.add_argument("what", nargs="?", default="all", choices=["all", "estimators", "grades", "scenarios", "motions", "campaigns", "reports"])
+    li.set_defaults(func=cmd_list)
+
+    r = sub.add_parser("run", help="run a campaign (TOML) into the results store")
+    r.add_argument("campaign", help="campaign TOML file or a name under reports/")
+    r.add_argument("--executor", choices=["serial", "processes", "dask"], default="processes")
+    r.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:8786)")
+    r.add_argument("-j", "--jobs", type=int, help="number of local workers")
+    r.add_argument("--results", help="results directory (default ./results)")
+    r.add_argument("--quick", action="store_true", help="few runs per point")
+    r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("report", help="render a report into reports/NAME/")
+    rp.add_argument("name", help="report name (reports/NAME.toml)")
+    rp.add_argument("--quick", action="store_true", help="few runs per point (<= 2 min)")
+    rp.add_argument("--executor", choices=["serial", "processes", "dask"], default="processes")
+    rp.add_argument("--scheduler", help="address of a running Dask scheduler")
+    rp.add_argument("-j", "--jobs", type=int)
+    rp.add_argument("--results", help="results directory (default ./results)")
+    rp.add_argument("--out", help="output directory (default reports/NAME, or reports/NAME-quick with --quick)")
+    rp.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        a = parser.parse_args(argv)
+        if not getattr(a, "func", None):
+            parser.print_help()
+            return EXIT_USAGE
+        return int(a.func(a) or 0)
+    except KeyboardInterrupt:
+        print("northbench: interrupted", file=sys.stderr)
+        return 130
+    except SystemExit as e:  # --help
+        return int(e.code or 0)
+    except Exception as e:
+        if debug:
+            raise
+        print(f"northbench: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def _one_line(e: BaseException) -> str:
+    msg = str(e) or type(e).__name__
+    if isinstance(e, (OSError,)) and getattr(e, "filename", None) and str(e.filename) not in msg:
+        msg = f"{e.filename}: {msg}"
+    known = ("LogError", "SpecError", "UnsupportedInput", "UnknownEstimator", "CLIError", "CampaignError", "ValueError", "FileNotFoundError")
+    if type(e).__name__ not in known and not isinstance(e, (ValueError, OSError, KeyError)):
+        msg = f"{type(e).__name__}: {msg}"
+    return " ".join(msg.split())
+
+
+if __name__ == "__main__":
+    sys.exit(main())
