@@ -23,7 +23,7 @@ from scenarios.earth import OMEGA_IE, heading_from_matrix
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .planar import PlanarProblem
 from .preintegration import preintegrate
-from .spatial_graph import B, R, SpatialFactors
+from .spatial_graph import A, B, R, SpatialFactors
 
 
 def lm_params(max_iterations: int) -> gtsam.LevenbergMarquardtParams:
@@ -106,6 +106,7 @@ class LevenbergMarquardt(Estimator):
                     v.insert(R(k), pv.atRot3(R(k)))
                 pb = np.asarray(pv.atVector(B))
                 v.insert(B, pb)
+                v.insert(A, pv.atVector(A))
                 F.initial_values(None, pb, k_end, values=v, k_start=pk, Rstart=pv.atRot3(R(pk)).matrix())
                 candidates.append(v)
             best, best_err = None, np.inf

@@ -1,9 +1,15 @@
 """Factors of the spatial measurement model for gtsam (shared by ``lm`` and ``isam2``).
 
-Variables: one Rot3 per bin node (key r_k) and a constant gyro bias triad (key b_0, a Vector3 in rad/s).
-Factors: the turn-on bias prior; per bin an AHRSFactor (gyro preintegral with its bias Jacobian and
-covariance); per bin a levelling AttitudeFactorRot3 (accelerometer "up" in the bin-start body frame
-against the reference "up"). Nothing carries absolute heading.
+Variables: one Rot3 per bin node (key r_k), a constant gyro bias triad (key b_0, Vector3, rad/s) and a
+constant accelerometer bias triad (key a_0, Vector3, m/s²). Factors: the turn-on priors of both
+biases; per bin an AHRSFactor (gyro preintegral with its bias Jacobian and covariance); per bin a
+levelling factor: the mean specific force in the bin-start body frame against g·R_kᵀ·"up" + b_a, in
+the two directions across gravity. Nothing carries absolute heading.
+
+The accelerometer bias must be a variable: a body-fixed bias tilts the measured vertical, while the
+gyros, as the body turns about the true vertical, say where that vertical really is. Without b_a the
+two disagree and the compromise costs heading (measured: 0.3 mg on a random-yaw record, heading RMS
+5× the bound). The levelling factor is a gtsam CustomFactor (stock AttitudeFactor has no bias).
 
 Two Earth-rate compensations:
 
@@ -35,6 +41,37 @@ def R(k: int) -> int:
 
 
 B = gtsam.symbol("b", 0)
+A = gtsam.symbol("a", 0)
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _across(f: np.ndarray) -> np.ndarray:
+    """2×3 orthonormal basis of the plane perpendicular to f."""
+    n = f / np.linalg.norm(f)
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    return np.vstack([e1, np.cross(n, e1)])
+
+
+def level_factor(key_r: int, key_a: int, f_meas: np.ndarray, up_ref: np.ndarray, sigma: float):
+    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + b_a − f) = noise (m/s², 2 components)."""
+    P = _across(f_meas)
+    g = float(np.linalg.norm(f_meas))
+    u = np.asarray(up_ref, dtype=float)
+
+    def error(this, values, H):
+        p = values.atRot3(key_r).matrix().T @ u
+        ba = values.atVector(key_a)
+        if H is not None:
+            H[0] = g * (P @ _skew(p))
+            H[1] = P
+        return P @ (g * p + ba - f_meas)
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(2, sigma), [key_r, key_a], error)
 
 
 def _exp(w: np.ndarray) -> np.ndarray:
@@ -65,16 +102,16 @@ class SpatialFactors:
             up_ref = -np.array([_exp(self.omega * (tm - self.t0))[:, 2] for tm in bins.t_mid])
         else:
             up_ref = np.tile([0.0, 0.0, -1.0], (bins.K, 1))
-        self._level = [
-            gtsam.AttitudeFactorRot3(
-                R(k), gtsam.Unit3(up_ref[k]), gtsam.noiseModel.Isotropic.Sigma(2, float(bins.up_sigma[k])), gtsam.Unit3(bins.up[k])
-            )
-            for k in range(bins.K)
-        ]
+        self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
+        f = bins.up * bins.specific_force[:, None]
+        self._level = [level_factor(R(k), A, f[k], up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k])) for k in range(bins.K)]
 
     # --- factors ---------------------------------------------------------------------------------
     def bias_prior(self):
         return gtsam.PriorFactorVector(B, self.bins.bias_hat * 0.0, gtsam.noiseModel.Diagonal.Sigmas(self.bias_sigma))
+
+    def accel_bias_prior(self):
+        return gtsam.PriorFactorVector(A, np.zeros(3), gtsam.noiseModel.Diagonal.Sigmas(self.accel_bias_sigma))
 
     def gyro(self, k: int):
         return gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k])
@@ -86,6 +123,7 @@ class SpatialFactors:
         """All factors using nodes 0..k_end."""
         g = gtsam.NonlinearFactorGraph()
         g.add(self.bias_prior())
+        g.add(self.accel_bias_prior())
         for k in range(k_end):
             g.add(self.gyro(k))
             g.add(self.level(k))
@@ -123,6 +161,8 @@ class SpatialFactors:
                 Rk = self.step(k, Rk, bias)
         if not v.exists(B):
             v.insert(B, np.asarray(bias, dtype=float))
+        if not v.exists(A):
+            v.insert(A, np.zeros(3))
         return v
 
     def level_attitude(self, heading: float, k: int = 0) -> np.ndarray:
