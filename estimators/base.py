@@ -117,6 +117,8 @@ class EstimateBuilder:
 def heading_with_sigma(C_nb: np.ndarray, cov_body: np.ndarray) -> tuple[float, float]:
     """Heading (rad) of C_nb and its 1σ from a 3×3 covariance of the body-frame tangent (gtsam Rot3)."""
     j = heading_jacobian_body(C_nb)
+    if not np.all(np.isfinite(cov_body)):
+        return float(heading_from_matrix(C_nb)), float("inf")
     var = float(j @ cov_body @ j)
     return float(heading_from_matrix(C_nb)), float(np.sqrt(var)) if var > 0 else float("inf")
 

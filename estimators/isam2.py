@@ -36,7 +36,7 @@ class ISAM2Smoother(Estimator):
         compensation="exact",
         bin_s=1.0,
         relinearize_threshold=1e-3,
-        relinearize_skip=1,
+        relinearize_skip=10,
         check_every_s=60.0,
         settle_sigma_deg=5.0,
         starts=4,

@@ -21,6 +21,7 @@ import numpy as np
 from scenarios.earth import OMEGA_IE, heading_from_matrix
 
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
+from .marginals import marginal_covariances
 from .planar import PlanarProblem
 from .preintegration import preintegrate
 from .spatial_graph import A, B, R, SpatialFactors
@@ -32,14 +33,6 @@ def lm_params(max_iterations: int) -> gtsam.LevenbergMarquardtParams:
     p.setRelativeErrorTol(1e-9)
     p.setAbsoluteErrorTol(1e-9)
     return p
-
-
-def marginal(graph, values, key) -> np.ndarray:
-    """Marginal covariance of ``key`` at ``values``; inf where the system is singular."""
-    try:
-        return gtsam.Marginals(graph, values).marginalCovariance(key)
-    except RuntimeError:
-        return np.full((3, 3), np.inf)
 
 
 def node_at(node_time: np.ndarray, t: float) -> int:
@@ -121,12 +114,8 @@ class LevenbergMarquardt(Estimator):
 
     @staticmethod
     def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int):
-        try:
-            marg = gtsam.Marginals(g, values)
-            c0, ck, cb = marg.marginalCovariance(R(0)), marg.marginalCovariance(R(k_end)), marg.marginalCovariance(B)
-        except RuntimeError:
-            c0 = ck = np.full((3, 3), np.inf)
-            cb = np.full((3, 3), np.inf)
+        m = marginal_covariances(g, values, [R(0), R(k_end), B])
+        c0, ck, cb = m[R(0)], m[R(k_end)], m[B]
         h0, s0 = heading_with_sigma(F.nav_attitude(0, values.atRot3(R(0))), c0)
         hk, sk = heading_with_sigma(F.nav_attitude(k_end, values.atRot3(R(k_end))), ck)
         out.add(hk, sk, h0, s0, values.atVector(B), np.sqrt(np.abs(np.diag(cb))))

@@ -86,11 +86,21 @@ def right_jacobian(theta: np.ndarray) -> np.ndarray:
     return np.eye(3) - a[..., None, None] * W + b[..., None, None] * (W @ W)
 
 
-def _scan_quaternions(q: np.ndarray) -> np.ndarray:
-    """Inclusive prefix products along axis 1 of (K, m, 4): P_j = q_1 ⊗ … ⊗ q_j."""
+def _prefix_products(q: np.ndarray) -> np.ndarray:
+    """Inclusive prefix products along axis 1 of (K, m, 4): P_j = q_1 ⊗ … ⊗ q_j.
+
+    A loop over the position inside the bin, vectorised across bins, when bins are short
+    (m ≤ K); otherwise a Hillis–Steele scan (log₂ m vectorised levels).
+    """
+    K, m = q.shape[:2]
+    if m <= max(K, 16):
+        P = np.empty_like(q)
+        P[:, 0] = q[:, 0]
+        for j in range(1, m):
+            P[:, j] = quat_mul(P[:, j - 1], q[:, j])
+        return P
     P = q.copy()
     d = 1
-    m = q.shape[1]
     while d < m:
         P[:, d:] = quat_mul(P[:, :-d], P[:, d:])
         d *= 2
@@ -133,24 +143,27 @@ def preintegrate(
     axes = np.asarray(record.gyro_axes)
     w = np.where(axes, record.gyro, 0.0)[idx] - np.where(axes, b_hat, 0.0)
     theta = w * dts[..., None]
-    P = _scan_quaternions(quat_from_rotvec(theta))
+    P = _prefix_products(quat_from_rotvec(theta))
     R = quat_to_matrix(P)  # (K, m, 3, 3) ΔR from the bin start to the end of sample j
     R_end = R[np.arange(K), counts - 1]
     R_prev = np.concatenate([np.broadcast_to(np.eye(3), (K, 1, 3, 3)), R[:, :-1]], axis=1)
     R_mid = 0.5 * (R_prev + R)
     dtw = dts[..., None, None]
-    # Jacobian wrt bias and covariance (gtsam's first-order propagation)
-    S_J = np.einsum("kjab,kjbc->kac", R * dtw, right_jacobian(theta))
-    J = -np.einsum("kba,kbc->kac", R_end, S_J)
-    N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
-    S_Q = np.einsum("kjab,b,kjcb->kac", R * dtw, N2, R)
-    cov = np.einsum("kba,kbc,kcd->kad", R_end, S_Q, R_end)
     M = np.einsum("kjba->kab", R_mid * dtw)
+    # Jacobian wrt bias (gtsam's delRdelBiasOmega): −ΔRᵀ Σ_j R_j Jr(θ_j) dt_j, and R_j Jr(θ_j) = R_{j−1} Jl(θ_j)
+    # = R_mid,j − R_{j−1}[θ_j]×²/12 + O(θ³): the midpoint sum Mᵀ plus that second-order term
+    Wt = _skew(theta)
+    corr = np.einsum("kjab,kjbc->kac", R_prev * dtw, Wt @ Wt) / 12.0
+    J = -np.einsum("kba,kbc->kac", R_end, np.swapaxes(M, 1, 2) - corr)
+    N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
+    Aq = (R * np.sqrt(N2)[None, None, None, :] * np.sqrt(dts)[..., None, None]).transpose(0, 2, 1, 3).reshape(K, 3, 3 * m)
+    S_Q = Aq @ np.swapaxes(Aq, 1, 2)  # Σ_j R_j diag(N²) R_jᵀ dt_j
+    cov = np.swapaxes(R_end, 1, 2) @ S_Q @ R_end
     Dt = t[nodes[1:]] - t[nodes[:-1]]
     # accelerometer: specific force in the bin-start frame
     a_axes = np.asarray(record.accel_axes)
     f = np.where(a_axes, record.accel, 0.0)[idx]
-    f0 = np.einsum("kjab,kjb->kja", R_mid, f)
+    f0 = (R_mid @ f[..., None])[..., 0]
     mean_f = (f0 * dts[..., None]).sum(1) / Dt[:, None]
     g_mag = np.linalg.norm(mean_f, axis=1)
     up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]

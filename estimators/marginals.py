@@ -1,0 +1,43 @@
+"""Marginal covariances of a gtsam graph that stay finite-or-inf where gtsam.Marginals would throw.
+
+The graph is linearised at the solution; its sparse whitened Jacobian J gives the information JᵀJ,
+and the needed 3×3 blocks of its inverse come from one sparse LU solve (diagonally scaled). An
+unobservable direction (singular information) yields inf, not an exception.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+
+def marginal_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys, dim: int = 3) -> dict:
+    """{key: (dim, dim) covariance} for ``keys``; every variable of the graph must have dimension ``dim``."""
+    gfg = graph.linearize(values)
+    S = gfg.sparseJacobian_()
+    rows, cols, vals = S[0].astype(int) - 1, S[1].astype(int) - 1, S[2]
+    all_keys = sorted(gfg.keys())  # sparseJacobian_ orders columns by sorted key, the rhs last
+    n = dim * len(all_keys)
+    keep = cols < n
+    J = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(int(rows.max()) + 1, n))
+    H = (J.T @ J).tocsc()
+    d = np.sqrt(H.diagonal())
+    out = {}
+    if np.any(d == 0):
+        return {k: np.full((dim, dim), np.inf) for k in keys}
+    Hs = sp.diags(1.0 / d) @ H @ sp.diags(1.0 / d)
+    pos = {k: i for i, k in enumerate(all_keys)}
+    E = np.zeros((n, dim * len(keys)))
+    for j, k in enumerate(keys):
+        E[dim * pos[k] : dim * pos[k] + dim, dim * j : dim * j + dim] = np.eye(dim)
+    try:
+        X = splu(Hs.tocsc()).solve(E / d[:, None]) / d[:, None]
+    except RuntimeError:
+        return {k: np.full((dim, dim), np.inf) for k in keys}
+    for j, k in enumerate(keys):
+        c = X[dim * pos[k] : dim * pos[k] + dim, dim * j : dim * j + dim]
+        c = 0.5 * (c + c.T)
+        out[k] = c if np.all(np.isfinite(c)) and np.all(np.diag(c) > 0) else np.full((dim, dim), np.inf)
+    return out

@@ -1,0 +1,59 @@
+"""Monte Carlo rows of the scenario matrix (tests/matrix.py). Slow: run with `pytest -m slow`."""
+
+import numpy as np
+import pytest
+
+from estimators import registry
+from scenarios import ScenarioSpec, generate
+from scenarios.crlb import heading_bound
+from scenarios.earth import OMEGA_IE
+
+from .matrix import ROWS
+
+SEED_ROOT = 20261212
+
+
+def _runs(spec: ScenarioSpec, name: str, params: dict, runs: int):
+    errs, bounds = [], []
+    for i in range(runs):
+        rec, tr = generate(spec, np.random.SeedSequence(SEED_ROOT, spawn_key=(i,)))
+        model = "spatial" if all(rec.gyro_axes) else "planar"
+        est = registry.make(name, **params).align(rec, tr.latitude, tr.sensor)
+        errs.append(np.angle(np.exp(1j * (est.initial_heading[-1] - tr.heading0))))
+        bounds.append(heading_bound(tr, model=model).initial[-1])
+        assert np.all(np.isfinite(est.initial_heading)) and np.all(est.initial_heading_sigma > 0)
+    return np.asarray(errs), np.asarray(bounds)
+
+
+def _static_error(spec: ScenarioSpec) -> float:
+    s = spec.sensor_model().gyro
+    sb2 = np.mean(np.asarray(s.bias_sigma[:2]) ** 2)
+    N2 = np.mean(np.asarray(s.noise_density[:2]) ** 2)
+    return float(np.sqrt(sb2 + N2 / spec.duration_s) / (OMEGA_IE * np.cos(spec.latitude)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("row", ROWS, ids=[r[0] for r in ROWS])
+def test_matrix_row(row):
+    rid, scenario, name, params, runs, metric, limit = row
+    spec = ScenarioSpec.from_mapping(scenario)
+    if metric == "xfail":
+        cls = registry.load(name)
+        assert limit in cls.expected_failures, f"{name} must declare the expected failure {limit!r}"
+        errs, bounds = _runs(spec, name, params, runs)
+        rms = np.sqrt(np.mean(errs**2))
+        assert rms > 5 * np.mean(bounds), f"{rid}: declared failure did not fail (RMS {np.degrees(rms):.3f} deg)"
+        pytest.xfail(cls.expected_failures[limit])
+    errs, bounds = _runs(spec, name, params, runs)
+    rms = float(np.sqrt(np.mean(errs**2)))
+    if metric == "rms/crlb":
+        ratio = rms / float(np.mean(bounds))
+        assert ratio <= limit, f"{rid}: RMS {np.degrees(rms):.4f} deg = {ratio:.3f} x CRLB (limit {limit})"
+    elif metric == "rms/crlb>=":
+        ratio = rms / float(np.mean(bounds))
+        assert ratio >= limit, f"{rid}: RMS {np.degrees(rms):.4f} deg = {ratio:.3f} x CRLB, expected a visible loss >= {limit}"
+    elif metric == "rms/static":
+        ratio = rms / _static_error(spec)
+        assert ratio <= limit, f"{rid}: RMS {np.degrees(rms):.4f} deg = {ratio:.3f} x the analytic static error (limit {limit})"
+    else:  # pragma: no cover
+        raise AssertionError(f"unknown metric {metric}")
