@@ -17,9 +17,13 @@ Two Earth-rate compensations:
   record). The gyro then measures the rotation directly, so the AHRSFactor needs no Earth-rate term
   (omegaCoriolis = 0) and loses nothing however long the bin; the Earth rate moves into the levelling
   reference, "up" at time t being Exp(ω_ie^n·t)·(−ẑ) (PSINS's aligni0 idea). C_nb(t) = Exp(−ω_ie^n t)·R(t).
-- ``zeroth``: attitudes C_nb in the local navigation frame; the AHRSFactor subtracts the Earth rate
-  with gtsam's zeroth-order term Δt·R_iᵀ·ω_ie^n (the paper's eq. 14), whose error grows with bin
-  length and rotation during the bin (the paper's "integration limit").
+- ``zeroth``: attitudes C_nb in the local navigation frame; the Earth rate is subtracted from the
+  preintegral's rotation vector, Exp(Log ΔR(b) − Δt·R_iᵀ·ω_ie^n) — the paper's eq. 14 and gtsam ≤ 4.2's
+  AHRSFactor — whose error grows with bin length and rotation during the bin (the paper's
+  "integration limit": for a bin turning θ about the vertical the Earth-rate vector is off by ≈ θ/2).
+  Measured here: gtsam 4.3's AHRSFactor applies omegaCoriolis multiplicatively, Exp(−Δt·R_iᵀω)·ΔR,
+  which is exact for a stationary navigation frame, so the zeroth-order form is a CustomFactor
+  (``AdditiveCoriolisFactor``) with analytic Jacobians.
 """
 
 from __future__ import annotations
@@ -57,6 +61,43 @@ def _across(f: np.ndarray) -> np.ndarray:
     return np.vstack([e1, np.cross(n, e1)])
 
 
+def _jr(w):
+    return gtsam.Rot3.ExpmapDerivative(np.asarray(w, dtype=float))
+
+
+def _jr_inv(w):
+    return gtsam.Rot3.LogmapDerivative(np.asarray(w, dtype=float))
+
+
+def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray, omega_n: np.ndarray):
+    """Error of the zeroth-order (additive) gyro factor, the paper's eq. 14 (``AdditiveCoriolisFactor``):
+
+    e = Log( Exp(φ)⁻¹ · R_iᵀR_j ),  φ = Log(ΔR·Exp(J δb)) − Δt·R_iᵀ·ω_ie^n.
+    """
+
+    def error(this, values, H):
+        ki, kj, kb = this.keys()
+        Ri, Rj = values.atRot3(ki), values.atRot3(kj)
+        db = values.atVector(kb) - b_hat
+        dRb = dR.compose(gtsam.Rot3.Expmap(J @ db))
+        theta = gtsam.Rot3.Logmap(dRb)
+        Rim = Ri.matrix()
+        a = Rim.T @ omega_n * dt
+        phi = theta - a
+        X = Ri.between(Rj)
+        E = gtsam.Rot3.Expmap(phi).between(X)
+        e = gtsam.Rot3.Logmap(E)
+        if H is not None:
+            Jri = _jr_inv(e)
+            EtJ = E.matrix().T @ _jr(phi)
+            H[0] = Jri @ (-X.matrix().T + EtJ @ _skew(a))
+            H[1] = Jri
+            H[2] = -Jri @ EtJ @ _jr_inv(theta) @ J
+        return e
+
+    return error
+
+
 def level_factor(key_r: int, key_a: int, f_meas: np.ndarray, up_ref: np.ndarray, sigma: float):
     """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + b_a − f) = noise (m/s², 2 components)."""
     P = _across(f_meas)
@@ -90,7 +131,7 @@ class SpatialFactors:
         self.t0 = float(bins.node_time[0])
         p = gtsam.PreintegratedRotationParams()
         p.setGyroscopeCovariance(np.diag(np.asarray(sensor.gyro.noise_density, dtype=float) ** 2))
-        p.setOmegaCoriolis(self.omega if compensation == "zeroth" else np.zeros(3))
+        p.setOmegaCoriolis(np.zeros(3))  # exact: inertial frame; zeroth: the additive term in its own factor
         self.params = p
         sb = np.maximum(np.asarray(sensor.gyro.bias_sigma, dtype=float), 1e-12)
         self.bias_sigma = sb
@@ -114,6 +155,13 @@ class SpatialFactors:
         return gtsam.PriorFactorVector(A, np.zeros(3), gtsam.noiseModel.Diagonal.Sigmas(self.accel_bias_sigma))
 
     def gyro(self, k: int):
+        if self.compensation == "zeroth":
+            b = self.bins
+            return gtsam.CustomFactor(
+                gtsam.noiseModel.Gaussian.Covariance(b.cov[k]),
+                [R(k), R(k + 1), B],
+                _additive_error(gtsam.Rot3(b.dR[k]), b.J[k], float(b.dt[k]), b.bias_hat, self.omega),
+            )
         return gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k])
 
     def level(self, k: int):
