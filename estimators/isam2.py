@@ -18,7 +18,7 @@ import gtsam
 import numpy as np
 
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .lm import coarse_heading_search, node_at, spatial_noise
+from .lm import CoarseSearch, node_at, spatial_noise
 from .preintegration import preintegrate
 from .spatial_graph import B, R, SpatialFactors
 
@@ -76,6 +76,7 @@ class ISAM2Smoother(Estimator):
         first = max(min(2, bins.K), 1)  # start once two levelling factors exist
         isam = self._rebuild(F, F.level_attitude(0.0), np.zeros(3), first)
         settled = False
+        search = None
         next_check = bins.node_time[0] + self.check_every_s
         ei = 0
         while ei < len(eval_nodes) and eval_nodes[ei] <= first:
@@ -93,17 +94,18 @@ class ISAM2Smoother(Estimator):
             t_now = bins.node_time[k + 1]
             if not settled and (t_now >= next_check or k + 1 == bins.K):
                 next_check = t_now + self.check_every_s
-                isam, settled = self._check(F, isam, rec, lat, sensor, k + 1)
+                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
+                isam, settled = self._check(F, isam, search, k + 1)
             while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
                 self._report(out, F, isam, eval_nodes[ei])
                 ei += 1
         return out.build()
 
-    def _check(self, F, isam, rec, lat, sensor, k_end):
+    def _check(self, F, isam, search, k_end):
         """Compare with a global multi-start on the data so far; rebuild when it disagrees."""
         C0 = F.nav_attitude(0, isam.calculateEstimateRot3(R(0)))
         h, s = heading_with_sigma(C0, _cov(isam, R(0)))
-        Cg, bg, _ = coarse_heading_search(rec, lat, sensor, F.bins.node_time[k_end], self.coarse_bin_s, self.starts)
+        Cg, bg, _ = search.best(F.bins.node_time[k_end])
         hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
         d = abs(np.angle(np.exp(1j * (hg - h))))
         if np.isfinite(s) and d > 3.0 * s:

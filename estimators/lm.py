@@ -10,7 +10,8 @@ plus the two gyro biases, with the zeroth-order prediction of eq. 14 or the exac
 Rotations make the cost non-convex, so the heading is found globally: a multi-start from ``starts``
 headings evenly spread on the circle is solved on a coarse graph (bins of ``coarse_bin_s``, exact
 compensation), and the best start seeds the full-resolution solve. A batch estimator solves on the
-data up to each evaluation time; each solve after the first is also warm-started from the last one.
+data up to each evaluation time; each solve after the first is also warm-started from the last one,
+and once the heading 1σ is below ``settle_sigma_deg`` the warm start alone is used.
 """
 
 from __future__ import annotations
@@ -44,23 +45,33 @@ def spatial_noise(sensor):
     return np.asarray(sensor.gyro.noise_density, dtype=float), np.asarray(sensor.accel.noise_density, dtype=float)
 
 
-def coarse_heading_search(record, latitude, sensor, t_end, coarse_bin_s, starts, max_iterations=50):
-    """Best (C_nb at t0, bias, error) over a multi-start LM on a coarse exact graph of the data up to t_end."""
-    N, vrw = spatial_noise(sensor)
-    head = record.head(t_end)
-    span = head.duration
-    cb = min(coarse_bin_s, max(span / 4.0, 0.01))
-    bins = preintegrate(head, cb, gyro_noise_density=N, accel_noise_density=vrw)
-    F = SpatialFactors(bins, latitude, sensor, "exact")
-    g = F.graph(bins.K)
-    best = None
-    for psi in np.linspace(-np.pi, np.pi, starts, endpoint=False):
-        v0 = F.initial_values(F.level_attitude(psi), np.zeros(3), bins.K)
-        res = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(max_iterations)).optimize()
-        err = g.error(res)
-        if best is None or err < best[2]:
-            best = (F.nav_attitude(0, res.atRot3(R(0))), np.asarray(res.atVector(B)), err)
-    return best
+class CoarseSearch:
+    """Global heading search: multi-start LM on a coarse exact graph (bins of ``coarse_bin_s``).
+
+    The coarse bins are preintegrated once; ``best(t_end)`` solves on the data up to t_end from
+    ``starts`` headings evenly spread on the circle and returns (C_nb at t0, gyro bias, cost).
+    """
+
+    def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, starts=4, max_iterations=50):
+        N, vrw = spatial_noise(sensor)
+        cb = min(coarse_bin_s, max(record.duration / 4.0, 0.01))
+        self.bins = preintegrate(record, cb, gyro_noise_density=N, accel_noise_density=vrw)
+        self.F = SpatialFactors(self.bins, latitude, sensor, "exact")
+        self.starts = starts
+        self.max_iterations = max_iterations
+
+    def best(self, t_end: float):
+        F = self.F
+        k_end = max(node_at(self.bins.node_time, t_end), 1)
+        g = F.graph(k_end)
+        best = None
+        for psi in np.linspace(-np.pi, np.pi, self.starts, endpoint=False):
+            v0 = F.initial_values(F.level_attitude(psi), np.zeros(3), k_end)
+            res = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
+            err = g.error(res)
+            if best is None or err < best[2]:
+                best = (F.nav_attitude(0, res.atRot3(R(0))), np.asarray(res.atVector(B)), err)
+        return best
 
 
 class LevenbergMarquardt(Estimator):
@@ -69,13 +80,14 @@ class LevenbergMarquardt(Estimator):
     models = ("spatial", "planar")
     summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), multi-start"
 
-    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, coarse_bin_s=10.0, max_iterations=100):
+    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):
         self.model = model
         self.compensation = compensation
         self.bin_s = bin_s
         self.starts = starts
         self.coarse_bin_s = coarse_bin_s
         self.max_iterations = max_iterations
+        self.settle_sigma_deg = settle_sigma_deg
 
     def _align(self, problem: Problem) -> Estimate:
         if problem.model == "planar":
@@ -85,13 +97,17 @@ class LevenbergMarquardt(Estimator):
         bins = preintegrate(rec, self.bin_s, gyro_noise_density=N, accel_noise_density=vrw)
         F = SpatialFactors(bins, lat, sensor, self.compensation)
         out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
+        search = None
         prev = None  # (values, k_end) of the last solve
+        settled = False
         for te in problem.eval_times:
             k_end = max(node_at(bins.node_time, te), 1)
             g = F.graph(k_end)
             candidates = []
-            C0, bias, _ = coarse_heading_search(rec, lat, sensor, bins.node_time[k_end], self.coarse_bin_s, self.starts)
-            candidates.append(F.initial_values(C0, bias, k_end))
+            if not settled:
+                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
+                C0, bias, _ = search.best(bins.node_time[k_end])
+                candidates.append(F.initial_values(C0, bias, k_end))
             if prev is not None:
                 pv, pk = prev
                 v = gtsam.Values()
@@ -109,13 +125,15 @@ class LevenbergMarquardt(Estimator):
                 if err < best_err:
                     best, best_err = res, err
             prev = (best, k_end)
-            self._report(out, F, g, best, k_end)
+            s0 = self._report(out, F, g, best, k_end)
+            settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))
         return out.build()
 
     @staticmethod
-    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int):
+    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int) -> float:
         m = marginal_covariances(g, values, [R(0), R(k_end), B])
         c0, ck, cb = m[R(0)], m[R(k_end)], m[B]
         h0, s0 = heading_with_sigma(F.nav_attitude(0, values.atRot3(R(0))), c0)
         hk, sk = heading_with_sigma(F.nav_attitude(k_end, values.atRot3(R(k_end))), ck)
         out.add(hk, sk, h0, s0, values.atVector(B), np.sqrt(np.abs(np.diag(cb))))
+        return s0

@@ -1,0 +1,126 @@
+"""Benchmarks, measured side by side in one process and reported as ratios (the machine is shared).
+
+    python benchmarks/run.py [--quick] [--only NAME ...]
+
+Prints one line per benchmark and a Markdown table for benchmarks/RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def best_of(fn, repeat=5):
+    """Minimum wall time of `repeat` calls (s): the least disturbed by other load."""
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def record_10min(motion="carousel", grade="tactical", **kw):
+    from scenarios import ScenarioSpec, generate
+
+    spec = ScenarioSpec(motion=motion, grade=grade, duration_s=600.0, rate_hz=100.0, heading_deg=30.0, **kw)
+    return spec, generate(spec, 1)
+
+
+def bench_preintegration(rows, quick):
+    import gtsam
+
+    from estimators.preintegration import preintegrate
+
+    spec, (rec, tr) = record_10min(motion="random-yaw", tilt_deg=2.0)
+    N = np.asarray(tr.sensor.gyro.noise_density)
+    p = gtsam.PreintegratedRotationParams()
+    p.setGyroscopeCovariance(np.diag(N**2))
+
+    def ours():
+        return preintegrate(rec, 1.0, gyro_noise_density=N)
+
+    def theirs():
+        out = []
+        t, g = rec.time, rec.gyro
+        for k in range(600):
+            pim = gtsam.PreintegratedAhrsMeasurements(p, np.zeros(3))
+            for s in range(k * 100 + 1, k * 100 + 101):
+                pim.integrateMeasurement(g[s], t[s] - t[s - 1])
+            out.append(pim)
+        return out
+
+    a = best_of(ours, 3 if quick else 7)
+    b = best_of(theirs, 1 if quick else 3)
+    bins, pims = ours(), theirs()
+    err = max(np.linalg.norm(gtsam.Rot3.Logmap(pims[k].deltaRij().between(gtsam.Rot3(bins.dR[k])))) for k in range(600))
+    rows.append(("preintegration, 60,000 samples into 1-s bins (numpy vs gtsam fed sample by sample)", f"{a*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/a:.1f}x faster", f"max dR difference {err:.1e} rad", ">= 30x"))
+
+
+def bench_generation(rows, quick):
+    from scenarios import ScenarioSpec, generate
+
+    spec = ScenarioSpec(
+        motion="random-yaw", tilt_deg=2.0, grade="tactical", duration_s=600.0, rate_hz=100.0,
+        gyro_instability_deg_h=0.1, gyro_rrw_deg_h_rt_h=0.01, gyro_scale_ppm=100.0, accel_instability_mg=0.01, accel_scale_ppm=100.0,
+    )
+    a = best_of(lambda: generate(spec, 1), 3 if quick else 7)
+    rows.append(("scenario generation, 10 min at 100 Hz, 6 axes, all error terms", f"{a*1e3:.1f} ms", "", "", "<= 50 ms"))
+
+
+def bench_estimators(rows, quick):
+    from estimators import registry
+
+    spec, (rec, tr) = record_10min()
+    ev = np.linspace(30.0, 600.0, 20)
+    times = {}
+    for name, evals, target in (("isam2", ev, "<= 0.3 s"), ("lm", [600.0], "<= 0.2 s"), ("ekf", [600.0], "<= 0.1 s"), ("ukf", [600.0], "<= 0.3 s")):
+        if name not in registry.names():
+            continue
+        est = registry.make(name)
+        t = best_of(lambda: est.align(rec, tr.latitude, tr.sensor, evals), 1 if quick else 3)
+        times[name] = t
+        rows.append((f"{name}, 10 min at 1-s bins ({len(evals)} evaluation time{'s' if len(evals) > 1 else ''})", f"{t:.3f} s", f"real-time factor {600.0/t:.0f}", "", target))
+    if "isam2" in times and "lm" in times:
+        a = registry.make("isam2").align(rec, tr.latitude, tr.sensor)
+        b = registry.make("lm").align(rec, tr.latitude, tr.sensor)
+        d = abs(np.angle(np.exp(1j * (a.initial_heading[-1] - b.initial_heading[-1])))) / b.initial_heading_sigma[-1]
+        rows.append(("isam2 against lm, same record", "", "", f"initial heading differs by {d:.3f} sigma", "<= 0.1 sigma"))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", nargs="*")
+    a = ap.parse_args(argv)
+    benches = {"preintegration": bench_preintegration, "generation": bench_generation, "estimators": bench_estimators}
+    rows = []
+    for name, fn in benches.items():
+        if a.only and name not in a.only:
+            continue
+        fn(rows, a.quick)
+        print(" | ".join(rows[-1]), flush=True)
+    print()
+    print(f"{time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}; command: python benchmarks/run.py")
+    print()
+    print("| benchmark | measured | ratio | check | target |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+
+
+if __name__ == "__main__":
+    main()
