@@ -31,6 +31,29 @@ def _fourier(rng: np.random.Generator, n: int, f_lo: float, f_hi: float):
     return f, phase
 
 
+def sum_of_sines(t: np.ndarray, amp: np.ndarray, w: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Σ_j amp_j·sin(w_j·t + phase_j) at times t.
+
+    On a uniform grid t_k = t_0 + k·h it splits k = a·B + b and uses
+    sin(w(t_a + τ_b) + φ) = sin(w t_a + φ)cos(w τ_b) + cos(w t_a + φ)sin(w τ_b): two small matrix
+    products instead of n·J sines (exact to rounding).
+    """
+    t = np.asarray(t, dtype=float)
+    n = t.size
+    h = (t[-1] - t[0]) / (n - 1) if n > 1 else 0.0
+    uniform = n > 1024 and np.allclose(np.diff(t), h, rtol=0, atol=1e-9 * max(1.0, abs(t[-1])))
+    if not uniform:
+        return (amp * np.sin(np.outer(t, w) + phase)).sum(axis=1)
+    B = 256
+    na = -(-n // B)
+    ta = t[0] + np.arange(na) * (B * h)
+    tb = np.arange(B) * h
+    wa = np.outer(ta, w) + phase
+    wb = np.outer(tb, w)
+    out = np.sin(wa) @ (amp[:, None] * np.cos(wb).T) + np.cos(wa) @ (amp[:, None] * np.sin(wb).T)
+    return out.ravel()[:n]
+
+
 def random_yaw(t: np.ndarray, rng: np.random.Generator, bandwidth: float, duration: float) -> np.ndarray:
     """Yaw offset (rad, starts at 0) of the random-yaw motion at times t."""
     rms, f_hi = random_yaw_parameters(bandwidth)
@@ -38,14 +61,16 @@ def random_yaw(t: np.ndarray, rng: np.random.Generator, bandwidth: float, durati
     amp = rms * np.sqrt(2.0 / N_YAW_COMPONENTS)
     w = 2.0 * np.pi * f
     # ψ(t) = Σ a/w [sin(w t + φ) − sin φ]  (exact integral of Σ a cos(w t + φ))
-    return (amp / w * (np.sin(np.outer(t, w) + phase) - np.sin(phase))).sum(axis=1)
+    a = np.full(w.size, amp) / w
+    return sum_of_sines(t, a, w, phase) - np.sum(a * np.sin(phase))
 
 
 def random_tilt(t: np.ndarray, rng: np.random.Generator, rms: float, f_hi: float, duration: float) -> np.ndarray:
     """Zero-start random angle (rad) with the given RMS and bandwidth."""
     f, phase = _fourier(rng, N_TILT_COMPONENTS, min(0.5 / max(duration, 1.0), f_hi / 4.0), f_hi)
     amp = rms * np.sqrt(2.0 / N_TILT_COMPONENTS)
-    return (amp * (np.sin(np.outer(t, 2.0 * np.pi * f) + phase) - np.sin(phase))).sum(axis=1)
+    a = np.full(f.size, amp)
+    return sum_of_sines(t, a, 2.0 * np.pi * f, phase) - np.sum(a * np.sin(phase))
 
 
 def maytag_yaw(t: np.ndarray, positions: int, dwell: float, turn_rate: float) -> np.ndarray:
