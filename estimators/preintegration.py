@@ -8,8 +8,10 @@ Per bin k (nodes at sample indices n_k; bin k holds samples n_k+1 .. n_{k+1}, se
 - ``M``    the exact Earth-rate matrix M = ∫ΔR(τ)ᵀ dτ: the Earth rate sensed over the bin is M·R_iᵀ·ω_ie^n
            (zeroth order, the paper's eq. 14 and gtsam's AHRSFactor: Δt·R_iᵀ·ω_ie^n);
 - ``up``   the accelerometer "up" direction in the bin-start body frame (specific force rotated to the
-           bin start by the partial ΔR(τ), averaged, normalised) and its 1σ ``up_sigma`` (rad): the larger
-           of the noise-model value VRW/(g√Δt) and the scatter of the samples (vibration);
+           bin start by the partial ΔR(τ), averaged, normalised), its sensitivity ``dfdb`` to the gyro
+           bias (the partial rotations depend on it: ≈ b·Δt/2, which matters on long bins), and its 1σ
+           ``up_sigma`` (rad): the larger of the noise-model value VRW/(g√Δt) and the sample scatter
+           (from first differences, so vibration counts and the Earth's turn does not);
 - planar summaries for a single horizontal gyro (x) and a yaw gyro (z): ``dpsi`` = ∫ω_z, ``Z`` = ∫ω_x,
   ``C`` = ∫cos Δψ(τ)dτ and ``S`` = ∫sin Δψ(τ)dτ with Δψ the yaw turned since the bin start.
 
@@ -42,6 +44,7 @@ class Bins:
     cov: np.ndarray  # (K, 3, 3)
     M: np.ndarray  # (K, 3, 3)
     up: np.ndarray  # (K, 3) unit "up" in the bin-start body frame
+    dfdb: np.ndarray  # (K, 3, 3) ∂(mean specific force in the bin-start frame)/∂(gyro bias), m/s² per rad/s
     up_sigma: np.ndarray  # (K,) rad
     t_mid: np.ndarray  # (K,)
     dpsi: np.ndarray  # (K,) ∫ω_z dt
@@ -127,10 +130,10 @@ def preintegrate(
         raise ValueError(f"bin length {bin_s} s outside [{MIN_BIN_S}, {MAX_BIN_S}] s")
     t = record.time
     n = t.size
+    if n < 2 or n - 1 < max(1, int(round(bin_s * record.rate_hz))):
+        raise ValueError(f"record of {record.duration:.3g} s is shorter than one bin of {bin_s} s")
     nodes = node_indices(n, record.rate_hz, bin_s)
     K = nodes.size - 1
-    if K < 1:
-        raise ValueError(f"record of {record.duration:.3g} s is shorter than one bin of {bin_s} s")
     counts = np.diff(nodes)
     m = int(counts.max())
     # (K, m) sample index grid, padded with -1 (identity rotation, zero weight)
@@ -165,10 +168,16 @@ def preintegrate(
     f = np.where(a_axes, record.accel, 0.0)[idx]
     f0 = (R_mid @ f[..., None])[..., 0]
     mean_f = (f0 * dts[..., None]).sum(1) / Dt[:, None]
+    # ∂ mean_f / ∂ b_g: ΔR(τ; b̂+δb) f ≈ ΔR f − ΔR [f]× J(τ) δb with ΔR(τ) J(τ) ≈ −(∫_0^τ ΔR ds), so
+    # G = (1/Δt) Σ_j [f0_j]× (∫_0^{τ_j} ΔR ds) dt_j
+    Mpart = np.cumsum(R_mid * dtw, axis=1) - 0.5 * R_mid * dtw  # ∫ up to the middle of sample j
+    G = np.einsum("kjab,kjbc->kac", _skew(f0) * dtw, Mpart) / Dt[:, None, None]
     g_mag = np.linalg.norm(mean_f, axis=1)
     up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
-    resid = (f0 - mean_f[:, None, :]) * valid[..., None]
-    scatter = np.sqrt((resid**2).sum(axis=(1, 2)) / np.maximum(3 * (counts - 1), 1))  # per-axis σ of one sample
+    # per-axis σ of one sample from first differences (insensitive to the slow turn of gravity in the
+    # bin-start frame with the Earth, which is no noise)
+    dpair = (f0[:, 1:] - f0[:, :-1]) * (valid[:, 1:] & valid[:, :-1])[..., None]
+    scatter = np.sqrt((dpair**2).sum(axis=(1, 2)) / np.maximum(2 * 3 * (counts - 1), 1))
     vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
     sigma_f = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts))
     up_sigma = sigma_f / np.where(g_mag > 0, g_mag, 1.0)
@@ -189,6 +198,7 @@ def preintegrate(
         cov=cov,
         M=M,
         up=up,
+        dfdb=G,
         up_sigma=up_sigma,
         t_mid=0.5 * (t[nodes[:-1]] + t[nodes[1:]]),
         dpsi=(wz * dts).sum(1) - yaw_rate_offset * Dt,

@@ -98,21 +98,28 @@ def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray,
     return error
 
 
-def level_factor(key_r: int, key_a: int, f_meas: np.ndarray, up_ref: np.ndarray, sigma: float):
-    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + b_a − f) = noise (m/s², 2 components)."""
+def level_factor(key_r: int, key_a: int, key_b: int, f_meas: np.ndarray, dfdb: np.ndarray, b_hat: np.ndarray, up_ref: np.ndarray, sigma: float):
+    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + b_a − f(b_g)) = noise (m/s², 2 components).
+
+    f(b_g) = f_meas + dfdb·(b_g − b̂): the mean specific force rotated to the bin start depends on the
+    gyro bias through the partial rotations.
+    """
     P = _across(f_meas)
     g = float(np.linalg.norm(f_meas))
     u = np.asarray(up_ref, dtype=float)
+    PG = P @ dfdb
 
     def error(this, values, H):
         p = values.atRot3(key_r).matrix().T @ u
         ba = values.atVector(key_a)
+        db = values.atVector(key_b) - b_hat
         if H is not None:
             H[0] = g * (P @ _skew(p))
             H[1] = P
-        return P @ (g * p + ba - f_meas)
+            H[2] = -PG
+        return P @ (g * p + ba - f_meas) - PG @ db
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(2, sigma), [key_r, key_a], error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(2, sigma), [key_r, key_a, key_b], error)
 
 
 def _exp(w: np.ndarray) -> np.ndarray:
@@ -139,13 +146,18 @@ class SpatialFactors:
             gtsam.PreintegratedAhrsMeasurements(p, bins.bias_hat, float(bins.dt[k]), gtsam.Rot3(bins.dR[k]), bins.J[k], bins.cov[k])
             for k in range(bins.K)
         ]
+        # "up" averaged over bin k in node-k body axes: exact, the inertial-frame up at mid-bin; in the
+        # navigation frame, up turned by the Earth over half a bin, Exp(ω_ie^n Δt/2)·(−ẑ)
         if compensation == "exact":
             up_ref = -np.array([_exp(self.omega * (tm - self.t0))[:, 2] for tm in bins.t_mid])
         else:
-            up_ref = np.tile([0.0, 0.0, -1.0], (bins.K, 1))
+            up_ref = -np.array([_exp(self.omega * (tm - t0))[:, 2] for tm, t0 in zip(bins.t_mid, bins.node_time[:-1])])
         self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
         f = bins.up * bins.specific_force[:, None]
-        self._level = [level_factor(R(k), A, f[k], up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k])) for k in range(bins.K)]
+        self._level = [
+            level_factor(R(k), A, B, f[k], bins.dfdb[k], bins.bias_hat, up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k]))
+            for k in range(bins.K)
+        ]
 
     # --- factors ---------------------------------------------------------------------------------
     def bias_prior(self):

@@ -23,7 +23,7 @@ from .spec import ScenarioSpec
 from .units import wrap_angle
 
 # child streams of a run's SeedSequence
-_HEADING, _MOTION, _GYRO_BIAS, _GYRO_NOISE, _GYRO_DRIFT, _ACCEL_BIAS, _ACCEL_NOISE, _ACCEL_DRIFT, _VIBRATION = range(9)
+_HEADING, _MOTION, _GYRO_BIAS, _GYRO_NOISE, _GYRO_DRIFT, _ACCEL_BIAS, _ACCEL_NOISE, _ACCEL_DRIFT, _VIBRATION, _GYRO_RRW, _ACCEL_RRW = range(11)
 
 
 def seed_sequence(seed) -> np.random.SeedSequence:
@@ -66,7 +66,7 @@ def attitude_profile(spec: ScenarioSpec, t: np.ndarray, rng: np.random.Generator
     return roll, pitch, heading0 + yaw
 
 
-def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noise, rng_drift):
+def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noise, rng_drift, rng_walk):
     """Measured = (1+s)·true + bias + GM + RRW + white. Returns (measured, constant bias, total bias over time)."""
     n = true.shape[0]
     b0 = np.asarray(e.bias) if e.bias is not None else rng_bias.standard_normal(3) * np.asarray(e.bias_sigma)
@@ -83,7 +83,7 @@ def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noi
             drift[:, i], _ = lfilter([q], [1.0, -phi[i]], w[:, i], zi=[phi[i] * x0[i]])
     K = np.asarray(e.random_walk)
     if np.any(K > 0):
-        drift += np.cumsum(rng_drift.standard_normal((n, 3)) * (K * np.sqrt(dt)), axis=0)
+        drift += np.cumsum(rng_walk.standard_normal((n, 3)) * (K * np.sqrt(dt)), axis=0)
     bias_t = b0 + drift
     measured = true * (1.0 + np.asarray(e.scale_factor)) + bias_t + white
     measured[:, ~np.asarray(e.present)] = np.nan
@@ -107,10 +107,10 @@ def generate(spec: ScenarioSpec, seed=0) -> tuple[ImuRecord, Truth]:
     up_body = quat_rotate_inverse(q, -gravity_ned(lat))  # C_bn·(−g^n) at each attitude
     f = 0.5 * (up_body[:-1] + up_body[1:])
     sensor: SensorModel = spec.sensor_model()
-    gyro, gb0, gbt = _apply_errors(omega, sensor.gyro, dt, _child(ss, _GYRO_BIAS), _child(ss, _GYRO_NOISE), _child(ss, _GYRO_DRIFT))
+    gyro, gb0, gbt = _apply_errors(omega, sensor.gyro, dt, _child(ss, _GYRO_BIAS), _child(ss, _GYRO_NOISE), _child(ss, _GYRO_DRIFT), _child(ss, _GYRO_RRW))
     if spec.vibration_m_s2 > 0:
         f = f + _child(ss, _VIBRATION).standard_normal(f.shape) * spec.vibration_m_s2
-    accel, ab0, abt = _apply_errors(f, sensor.accel, dt, _child(ss, _ACCEL_BIAS), _child(ss, _ACCEL_NOISE), _child(ss, _ACCEL_DRIFT))
+    accel, ab0, abt = _apply_errors(f, sensor.accel, dt, _child(ss, _ACCEL_BIAS), _child(ss, _ACCEL_NOISE), _child(ss, _ACCEL_DRIFT), _child(ss, _ACCEL_RRW))
     t = t_ext[1:]
     record = ImuRecord(
         time=t,
