@@ -98,15 +98,18 @@ def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray,
     return error
 
 
-def level_factor(key_r: int, key_a: int, key_b: int, f_meas: np.ndarray, dfdb: np.ndarray, b_hat: np.ndarray, up_ref: np.ndarray, sigma: float):
-    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + b_a − f(b_g)) = noise (m/s², 2 components).
+def level_factor(key_r, key_a, key_b, f_meas, mean_rot, dfdb, b_hat, up_ref, sigma: float):
+    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + M̄·b_a − f(b_g)) = noise (m/s², 2 components).
 
-    f(b_g) = f_meas + dfdb·(b_g − b̂): the mean specific force rotated to the bin start depends on the
-    gyro bias through the partial rotations.
+    The bias is fixed in the body at each sample, so rotated to the bin start and averaged it is
+    M̄·b_a with M̄ = mean ΔR(τ) over the bin (Mᵀ/Δt) — not b_a: on a platform turning at a varying rate
+    that difference alone costs several times the bound. f(b_g) = f_meas + dfdb·(b_g − b̂): the mean
+    specific force rotated to the bin start depends on the gyro bias through the partial rotations.
     """
     P = _across(f_meas)
     g = float(np.linalg.norm(f_meas))
     u = np.asarray(up_ref, dtype=float)
+    PM = P @ mean_rot
     PG = P @ dfdb
 
     def error(this, values, H):
@@ -115,9 +118,9 @@ def level_factor(key_r: int, key_a: int, key_b: int, f_meas: np.ndarray, dfdb: n
         db = values.atVector(key_b) - b_hat
         if H is not None:
             H[0] = g * (P @ _skew(p))
-            H[1] = P
+            H[1] = PM
             H[2] = -PG
-        return P @ (g * p + ba - f_meas) - PG @ db
+        return P @ (g * p - f_meas) + PM @ ba - PG @ db
 
     return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(2, sigma), [key_r, key_a, key_b], error)
 
@@ -155,7 +158,7 @@ class SpatialFactors:
         self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
         f = bins.up * bins.specific_force[:, None]
         self._level = [
-            level_factor(R(k), A, B, f[k], bins.dfdb[k], bins.bias_hat, up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k]))
+            level_factor(R(k), A, B, f[k], bins.M[k].T / bins.dt[k], bins.dfdb[k], bins.bias_hat, up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k]))
             for k in range(bins.K)
         ]
 

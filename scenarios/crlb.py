@@ -229,14 +229,18 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     info.add(gb(np.array([0])), gb(np.array([0])), np.diag(pg)[None], 0)
     pa = _bias_prior_info(sensor.accel.bias_sigma, accel_prior)
     info.add(np.arange(3)[None], np.arange(3)[None], np.diag(pa)[None], 0)
-    # levelling, bin k attached to node k: z = R_kᵀ u_k + P⊥ b_a / g + noise, u_k = "up" in the inertial frame
+    # levelling, bin k attached to node k: z = R_kᵀ u_k + P⊥ M̄_k b_a / g + noise, u_k = "up" in the inertial frame
     g = normal_gravity(lat)
     t_mid = 0.5 * (t[nodes[:-1]] + t[nodes[1:]]) - t[0]
     u = -quat_to_matrix(quat_from_rotvec(np.outer(t_mid, w_ie)))[:, :, 2]
     Rk = R[nodes[:-1]]
     Hphi = np.einsum("kji,kjl->kil", Rk, _skew(u))  # R_kᵀ [u]×
     zb = np.einsum("kji,kj->ki", Rk, u)
-    P = np.eye(3)[None] - np.einsum("ki,kj->kij", zb, zb)
+    # the bias is body-fixed at each sample: in node-k axes the bin sees mean(R_kᵀ R_s)·b_a
+    Rbar = np.zeros((K, 3, 3))
+    np.add.at(Rbar, seg, Rmid * dt[s_idx, None, None])
+    Mbar = np.einsum("kji,kjl->kil", Rk, Rbar) / (t[nodes[1:]] - t[nodes[:-1]])[:, None, None]
+    P = (np.eye(3)[None] - np.einsum("ki,kj->kij", zb, zb)) @ Mbar
     Dt = t[nodes[1:]] - t[nodes[:-1]]
     vrw = np.asarray(sensor.accel.noise_density)
     present_a = np.asarray(sensor.accel.present)
