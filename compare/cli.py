@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -312,6 +313,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("northbench: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `northbench run ... | head`: the reader left; not an error of ours
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except SystemExit as e:  # --help
         return int(e.code or 0)
     except Exception as e:

@@ -1,0 +1,550 @@
+"""Campaigns: a scenario family × a parameter grid × estimators (with hyper-parameters) × seeds.
+
+Written as TOML (``Campaign.from_toml``, or ``load_campaign("smoke")`` for reports/smoke.toml) or
+built in Python (``Campaign.from_mapping(dict)``, the same schema as a dict)::
+
+    [campaign]
+    name = "smoke"                 # default: the file's stem; letters, digits, '.', '_', '-'
+    description = "…"              # optional, free text
+    runs = 2                       # seeds per grid point (>= 1)
+    quick_runs = 2                 # runs per point with --quick (default min(runs, 3))
+    seed = 1                       # root seed (integer >= 0)
+    eval_times_s = [30, 60, 120]   # evaluation times (s); or eval_every_s = 30 (every 30 s and the end);
+                                   # default: the end of the record. Times beyond a point's duration are
+                                   # dropped for that point.
+    converged_threshold_deg = 1.0  # a run converged when |err| <= 3 sigma and <= this (default 1)
+    bound_bin_s = 1.0              # node spacing of the Cramér–Rao bound computation (default 1)
+
+    [scenario]                     # base scenario: any scenarios.ScenarioSpec key
+    duration_s = 120
+    grade = "tactical"
+
+    [grid]                         # cartesian product over scenario keys (in the order written)
+    motion = ["carousel", "static"]
+
+    [[estimator]]                  # estimator[0], estimator[1], … (0-based in error messages)
+    name = "lm"                    # a registry name (northbench list estimators)
+    label = "lm-1s"                # optional, unique: tells two configurations of one estimator apart
+    params = { bin_s = 1.0 }       # hyper-parameters (the class's keyword-only __init__ arguments)
+
+    [[estimator]]
+    name = "ekf"
+    initial_heading_error_deg = 5  # aiding for filters: the runner passes initial_heading_deg =
+                                   # truth + e·u, u ~ U(−1, 1) from the run's own aiding stream (the
+                                   # same u for every estimator of a run: paired), and
+                                   # initial_heading_sigma_deg = e
+
+Validation: an unknown table or key, a wrong type or an out-of-range value raises ``CampaignError``
+(one line naming the file and key path, e.g. ``smoke.toml: estimator[1].params.bin_s: expected a
+number in [0.01, 60], got 'x'``). Scenario keys are checked by ``ScenarioSpec.from_mapping``,
+estimator names by the registry, hyper-parameter names by the class's ``_param_names()``, their types
+against the class defaults, and well-known ones (bin_s, compensation, model, …) against their ranges;
+finally each estimator is constructed once, so its own checks run before any work starts.
+
+Seeds. Run ``i`` of a grid point uses ``SeedSequence(seed, spawn_key=(h, i))``, where ``h`` is a 64-bit
+hash of the canonical JSON of the point's full scenario spec. The data of a run therefore depend only
+on (root seed, scenario, i): adding estimators, adding or reordering grid values, or running another
+campaign over the same scenario does not change them, and distinct grid points get independent draws.
+The data (record, truth, bound) of a (point, seed) are generated once and shared by all estimators.
+
+Content key. Every run has a key: the first 24 hex digits of SHA-256 over the canonical JSON of the
+harness version, the scenario spec dict, the point's grid values, the seed identity, the estimator
+(label, name, version, resolved hyper-parameters, aiding), the evaluation times and the metric
+settings. Everything in a results row except the timing columns is a function of its key, so the
+results store recomputes only keys that have no file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios import ScenarioSpec, SpecError
+
+HARNESS_VERSION = "1"
+SEED_SCHEME = "content-hash-v1"
+AID_TAG = 0x41494445  # "AIDE": entropy word of the aiding stream (separate from the generator's streams)
+KEY_HEX = 24
+DEFAULT_QUICK_RUNS = 3
+MAX_RUNS = 1_000_000
+
+AIDING_PARAMS = ("initial_heading_deg", "initial_heading_sigma_deg")
+
+
+class CampaignError(ValueError):
+    """An invalid campaign; the message names the file and key path. One line."""
+
+
+# ---------------------------------------------------------------------------------------------------
+def canonical_json(obj) -> str:
+    """Sorted keys, no spaces, no NaN: the form that is hashed."""
+    return json.dumps(_jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)  # "inf" / "nan" as strings: JSON has neither
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    return repr(v)
+
+
+def content_hash(obj, n: int = KEY_HEX) -> str:
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:n]
+
+
+def scenario_hash64(spec_dict: dict) -> int:
+    return int(hashlib.sha256(canonical_json(spec_dict).encode()).hexdigest()[:16], 16)
+
+
+def run_seed(root: int, spec_dict: dict, index: int) -> np.random.SeedSequence:
+    return np.random.SeedSequence(root, spawn_key=(scenario_hash64(spec_dict), index))
+
+
+def aiding_uniform(root: int, spec_dict: dict, index: int) -> float:
+    """u ~ U(−1, 1) for run ``index`` of a scenario, from a stream of its own."""
+    ss = np.random.SeedSequence([root, AID_TAG], spawn_key=(scenario_hash64(spec_dict), index))
+    return float(np.random.Generator(np.random.PCG64(ss)).uniform(-1.0, 1.0))
+
+
+# ---------------------------------------------------------------------------------------------------
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _fmt(v) -> str:
+    return repr(v)
+
+
+# well-known hyper-parameters: name → (check, description)
+_PARAM_CHECKS: dict[str, tuple[Any, str]] = {
+    "bin_s": (lambda v: _num(v) and 0.01 <= v <= 60, "a number in [0.01, 60]"),
+    "coarse_bin_s": (lambda v: _num(v) and 0.01 <= v <= 600, "a number in [0.01, 600]"),
+    "compensation": (lambda v: v in ("exact", "zeroth"), "'exact' or 'zeroth'"),
+    "model": (lambda v: v in ("auto", "spatial", "planar"), "'auto', 'spatial' or 'planar'"),
+    "starts": (lambda v: _int(v) and 1 <= v <= 64, "an integer in [1, 64]"),
+    "max_iterations": (lambda v: _int(v) and 1 <= v <= 100000, "an integer in [1, 100000]"),
+    "window_s": (lambda v: v is None or (_num(v) and 0 < v <= 86400), "a window in (0, 86400] s"),
+    "initial_heading_deg": (lambda v: v is None or (_num(v) and math.isfinite(v)), "a finite heading in degrees"),
+    "initial_heading_sigma_deg": (lambda v: v is None or (_num(v) and 0 < v <= 180), "a number in (0, 180]"),
+}
+
+_CAMPAIGN_KEYS = {"name", "description", "runs", "quick_runs", "seed", "eval_times_s", "eval_every_s", "converged_threshold_deg", "bound_bin_s"}
+_TOP_KEYS = ("campaign", "scenario", "grid", "estimator")
+_ESTIMATOR_KEYS = ("name", "label", "params", "initial_heading_error_deg")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    label: str
+    name: str
+    version: str
+    params: dict  # resolved: every hyper-parameter with its value (defaults filled in)
+    given: dict  # the hyper-parameters as written (passed to the constructor)
+    initial_heading_error_deg: float | None = None
+
+    def identity(self) -> dict:
+        return {
+            "label": self.label,
+            "name": self.name,
+            "version": self.version,
+            "params": self.params,
+            "initial_heading_error_deg": self.initial_heading_error_deg,
+        }
+
+
+@dataclass(frozen=True)
+class Task:
+    """One estimator run on a unit's data."""
+
+    key: str
+    estimator: EstimatorConfig
+
+
+@dataclass
+class Unit:
+    """One (grid point, seed): the data are generated once and every task runs on them."""
+
+    campaign: str
+    point_index: int
+    point: dict  # grid values of this point
+    spec: dict  # full ScenarioSpec.to_dict()
+    seed_index: int
+    root_seed: int
+    eval_times: list[float]
+    threshold_deg: float
+    bound_bin_s: float
+    tasks: list[Task] = field(default_factory=list)
+
+    @property
+    def point_json(self) -> str:
+        return canonical_json(self.point)
+
+    @property
+    def seed_identity(self) -> dict:
+        return {"scheme": SEED_SCHEME, "root": self.root_seed, "spawn_key": [scenario_hash64(self.spec), self.seed_index]}
+
+    @property
+    def id(self) -> str:
+        return content_hash({"spec": self.spec, "seed": self.seed_identity, "point": self.point}, 16)
+
+
+@dataclass
+class Campaign:
+    name: str
+    runs: int
+    quick_runs: int
+    seed: int
+    scenario: dict  # base scenario keys as written
+    grid: dict  # key → list of values (normalised)
+    estimators: list[EstimatorConfig]
+    eval_times_s: list[float] | None = None
+    eval_every_s: float | None = None
+    threshold_deg: float = 1.0
+    bound_bin_s: float = 1.0
+    description: str = ""
+    source: str = "campaign"
+    points: list[tuple[dict, ScenarioSpec]] = field(default_factory=list)
+
+    # --- construction --------------------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path) -> "Campaign":
+        p = Path(path)
+        where = p.name
+        try:
+            with open(p, "rb") as f:
+                data = tomllib.load(f)
+        except FileNotFoundError:
+            raise CampaignError(f"{p}: campaign file not found") from None
+        except IsADirectoryError:
+            raise CampaignError(f"{p}: is a directory, expected a campaign TOML file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise CampaignError(f"{where}: not valid TOML ({e})") from None
+        except UnicodeDecodeError:
+            raise CampaignError(f"{where}: not valid TOML (not UTF-8 text)") from None
+        return cls.from_mapping(data, where=where, default_name=p.stem)
+
+    @classmethod
+    def from_mapping(cls, data: dict, where: str = "campaign", default_name: str | None = None) -> "Campaign":
+        if not isinstance(data, dict):
+            raise CampaignError(f"{where}: expected a table, got {type(data).__name__}")
+        for k in data:
+            if k not in _TOP_KEYS:
+                raise CampaignError(f"{where}: {k}: unknown table (known: {', '.join(_TOP_KEYS)})")
+        c = data.get("campaign", {})
+        if not isinstance(c, dict):
+            raise CampaignError(f"{where}: campaign: expected a table, got {type(c).__name__}")
+        for k in c:
+            if k not in _CAMPAIGN_KEYS:
+                raise CampaignError(f"{where}: campaign.{k}: unknown key (known: {', '.join(sorted(_CAMPAIGN_KEYS))})")
+
+        def bad(path, what, v):
+            return CampaignError(f"{where}: {path}: expected {what}, got {_fmt(v)}")
+
+        name = c.get("name", default_name or "campaign")
+        from .store import NAME_RE
+
+        if not isinstance(name, str) or not NAME_RE.match(name):
+            raise bad("campaign.name", "a name of letters, digits, '.', '_' or '-'", name)
+        desc = c.get("description", "")
+        if not isinstance(desc, str):
+            raise bad("campaign.description", "a string", desc)
+        runs = c.get("runs", 1)
+        if not (_int(runs) and 1 <= runs <= MAX_RUNS):
+            raise bad("campaign.runs", f"an integer in [1, {MAX_RUNS}]", runs)
+        quick = c.get("quick_runs", min(runs, DEFAULT_QUICK_RUNS))
+        if not (_int(quick) and 1 <= quick <= runs):
+            raise bad("campaign.quick_runs", f"an integer in [1, runs = {runs}]", quick)
+        seed = c.get("seed", 0)
+        if not (_int(seed) and 0 <= seed < 2**63):
+            raise bad("campaign.seed", "an integer >= 0", seed)
+        if "eval_times_s" in c and "eval_every_s" in c:
+            raise CampaignError(f"{where}: campaign: give eval_times_s or eval_every_s, not both")
+        times = c.get("eval_times_s")
+        if times is not None:
+            if not (isinstance(times, list) and times and all(_num(t) and math.isfinite(t) and t > 0 for t in times)):
+                raise bad("campaign.eval_times_s", "a non-empty list of times > 0 s", times)
+            if any(b <= a for a, b in zip(times, times[1:])):
+                raise bad("campaign.eval_times_s", "strictly increasing times", times)
+            times = [float(t) for t in times]
+        every = c.get("eval_every_s")
+        if every is not None:
+            if not (_num(every) and math.isfinite(every) and every > 0):
+                raise bad("campaign.eval_every_s", "a number > 0 s", every)
+            every = float(every)
+        thr = c.get("converged_threshold_deg", 1.0)
+        if not (_num(thr) and 0 < thr <= 180):
+            raise bad("campaign.converged_threshold_deg", "a number in (0, 180]", thr)
+        bbin = c.get("bound_bin_s", 1.0)
+        if not (_num(bbin) and 0.01 <= bbin <= 60):
+            raise bad("campaign.bound_bin_s", "a number in [0.01, 60]", bbin)
+
+        # scenario and grid
+        base = data.get("scenario", {})
+        if not isinstance(base, dict):
+            raise CampaignError(f"{where}: scenario: expected a table of scenario keys, got {type(base).__name__}")
+        try:
+            ScenarioSpec.from_mapping(base, where=f"{where}: scenario")
+        except SpecError as e:
+            raise CampaignError(str(e)) from None
+        grid = data.get("grid", {})
+        if not isinstance(grid, dict):
+            raise CampaignError(f"{where}: grid: expected a table of scenario keys with lists of values, got {type(grid).__name__}")
+        known = set(ScenarioSpec.__dataclass_fields__)
+        ngrid: dict[str, list] = {}
+        for k, values in grid.items():
+            if k not in known:
+                raise CampaignError(f"{where}: grid.{k}: unknown scenario key (known: {', '.join(sorted(known))})")
+            if not isinstance(values, list) or not values:
+                raise bad(f"grid.{k}", "a non-empty list of values", values)
+            for j, v in enumerate(values):
+                try:
+                    ScenarioSpec.from_mapping({**base, k: v}, where=f"{where}: grid")
+                except SpecError as e:
+                    raise CampaignError(str(e).replace(f"grid.{k}:", f"grid.{k}[{j}]:", 1)) from None
+            canon = [canonical_json(v) for v in values]
+            if len(set(canon)) != len(canon):
+                raise bad(f"grid.{k}", "distinct values", values)
+            ngrid[k] = list(values)
+        points = []
+        keys = list(ngrid)
+        for combo in itertools.product(*(ngrid[k] for k in keys)):
+            pt = dict(zip(keys, combo))
+            try:
+                spec = ScenarioSpec.from_mapping({**base, **pt}, where=f"{where}: grid point {canonical_json(pt)}")
+            except SpecError as e:
+                raise CampaignError(str(e)) from None
+            points.append((pt, spec))
+        specs = [canonical_json(s.to_dict()) for _, s in points]
+        if len(set(specs)) != len(specs):
+            raise CampaignError(f"{where}: grid: two grid points give the same scenario")
+
+        # estimators
+        ests = data.get("estimator")
+        if ests is None:
+            raise CampaignError(f"{where}: estimator: no [[estimator]] tables (a campaign needs at least one estimator)")
+        if isinstance(ests, dict):
+            ests = [ests]
+        if not isinstance(ests, list) or not ests:
+            raise CampaignError(f"{where}: estimator: expected [[estimator]] tables, got {_fmt(ests)}")
+        configs = [_estimator_config(e, f"estimator[{i}]", where) for i, e in enumerate(ests)]
+        labels = [e.label for e in configs]
+        for i, lab in enumerate(labels):
+            if lab in labels[:i]:
+                raise CampaignError(f"{where}: estimator[{i}].label: {lab!r} is already used by estimator[{labels.index(lab)}] (give each configuration a distinct label)")
+
+        camp = cls(
+            name=name,
+            runs=runs,
+            quick_runs=quick,
+            seed=seed,
+            scenario=dict(base),
+            grid=ngrid,
+            estimators=configs,
+            eval_times_s=times,
+            eval_every_s=every,
+            threshold_deg=float(thr),
+            bound_bin_s=float(bbin),
+            description=desc,
+            source=where,
+            points=points,
+        )
+        for pi, (pt, spec) in enumerate(points):  # every point must have an evaluation time
+            camp.eval_times(spec, pi)
+        return camp
+
+    # --- derived -------------------------------------------------------------------------------
+    def eval_times(self, spec: ScenarioSpec, point_index: int = 0) -> list[float]:
+        n = int(round(spec.duration_s * spec.rate_hz))
+        t_end = n / spec.rate_hz  # time of the last sample
+        if self.eval_times_s is not None:
+            ts = [t for t in self.eval_times_s if t <= t_end + 1e-9]
+            if not ts:
+                raise CampaignError(f"{self.source}: campaign.eval_times_s: no evaluation time within grid point {point_index}'s record of {t_end:g} s")
+            return [min(t, t_end) for t in ts]
+        if self.eval_every_s is not None:
+            k = int(math.floor(t_end / self.eval_every_s + 1e-9))
+            ts = [round(i * self.eval_every_s, 9) for i in range(1, k + 1)]
+            ts = [t for t in ts if t <= t_end + 1e-9]
+            if not ts or abs(ts[-1] - t_end) > 1e-9:
+                ts.append(t_end)
+            return [min(t, t_end) for t in ts]
+        return [t_end]
+
+    def n_runs(self, quick: bool = False) -> int:
+        return self.quick_runs if quick else self.runs
+
+    def units(self, quick: bool = False):
+        """Every (point, seed) Unit with all its estimator tasks (a generator, in campaign order)."""
+        runs = self.n_runs(quick)
+        for pi, (pt, spec) in enumerate(self.points):
+            sd = spec.to_dict()
+            times = self.eval_times(spec, pi)
+            for i in range(runs):
+                u = Unit(
+                    campaign=self.name,
+                    point_index=pi,
+                    point=pt,
+                    spec=sd,
+                    seed_index=i,
+                    root_seed=self.seed,
+                    eval_times=times,
+                    threshold_deg=self.threshold_deg,
+                    bound_bin_s=self.bound_bin_s,
+                )
+                u.tasks = [Task(self.run_key(u, e), e) for e in self.estimators]
+                yield u
+
+    def run_key(self, unit: Unit, est: EstimatorConfig) -> str:
+        return content_hash(
+            {
+                "harness": HARNESS_VERSION,
+                "scenario": unit.spec,
+                "point": unit.point,
+                "seed": unit.seed_identity,
+                "estimator": est.identity(),
+                "eval_times_s": unit.eval_times,
+                "metrics": {"converged_threshold_deg": self.threshold_deg, "bound_bin_s": self.bound_bin_s},
+            }
+        )
+
+    def keys(self, quick: bool = False) -> list[str]:
+        return [t.key for u in self.units(quick) for t in u.tasks]
+
+
+def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
+    from estimators import registry
+
+    if not isinstance(e, dict):
+        raise CampaignError(f"{where}: {path}: expected a table with a name, got {_fmt(e)}")
+    for k in e:
+        if k not in _ESTIMATOR_KEYS:
+            raise CampaignError(f"{where}: {path}.{k}: unknown key (known: {', '.join(_ESTIMATOR_KEYS)})")
+    name = e.get("name")
+    if not isinstance(name, str) or not name:
+        raise CampaignError(f"{where}: {path}.name: expected an estimator name, got {_fmt(name)}")
+    try:
+        cls = registry.load(name)
+    except registry.UnknownEstimator as err:
+        raise CampaignError(f"{where}: {path}.name: {err}") from None
+    except Exception as err:  # a broken plug-in
+        raise CampaignError(f"{where}: {path}.name: estimator {name!r} cannot be loaded ({type(err).__name__}: {err})") from None
+    label = e.get("label", name)
+    if not isinstance(label, str) or not label or any(ch in label for ch in "\n\r\t"):
+        raise CampaignError(f"{where}: {path}.label: expected a non-empty one-line string, got {_fmt(label)}")
+    params = e.get("params", {})
+    if not isinstance(params, dict):
+        raise CampaignError(f"{where}: {path}.params: expected a table of hyper-parameters, got {_fmt(params)}")
+    names = cls._param_names()
+    defaults = _defaults(cls)
+    given = {}
+    for k, v in params.items():
+        pp = f"{path}.params.{k}"
+        if k not in names:
+            raise CampaignError(f"{where}: {pp}: unknown hyper-parameter of {name!r} (known: {', '.join(names) or 'none'})")
+        d = defaults.get(k)
+        if k in _PARAM_CHECKS:
+            check, what = _PARAM_CHECKS[k]
+            if not check(v):
+                raise CampaignError(f"{where}: {pp}: expected {what}, got {_fmt(v)}")
+        elif d is not None:
+            what = _type_mismatch(v, d)
+            if what:
+                raise CampaignError(f"{where}: {pp}: expected {what}, got {_fmt(v)}")
+        if isinstance(d, float) and _int(v):
+            v = float(v)  # 1 and 1.0 are one configuration
+        if isinstance(v, float) and not math.isfinite(v):
+            raise CampaignError(f"{where}: {pp}: expected a finite number, got {_fmt(v)}")
+        given[k] = v
+    aid = e.get("initial_heading_error_deg")
+    if aid is not None:
+        if not (_num(aid) and 0 < aid <= 180):
+            raise CampaignError(f"{where}: {path}.initial_heading_error_deg: expected a number in (0, 180] degrees, got {_fmt(aid)}")
+        missing = [p for p in AIDING_PARAMS if p not in names]
+        if missing:
+            raise CampaignError(f"{where}: {path}.initial_heading_error_deg: estimator {name!r} takes no initial heading (no hyper-parameter {' or '.join(missing)})")
+        clash = [p for p in AIDING_PARAMS if p in given]
+        if clash:
+            raise CampaignError(f"{where}: {path}.params.{clash[0]}: set by the runner from initial_heading_error_deg; give one or the other")
+        aid = float(aid)
+    try:
+        trial = dict(given)
+        if aid is not None:
+            trial.update({"initial_heading_deg": 0.0, "initial_heading_sigma_deg": aid})
+        inst = cls(**trial)
+        resolved = inst.get_params()
+    except Exception as err:
+        raise CampaignError(f"{where}: {path}.params: estimator {name!r} refuses these hyper-parameters ({' '.join(str(err).split())})") from None
+    if aid is not None:
+        for p in AIDING_PARAMS:
+            resolved[p] = "aided"  # per-run value, derived from the truth and initial_heading_error_deg
+    resolved = json.loads(canonical_json(resolved))
+    return EstimatorConfig(label=label, name=name, version=str(cls.version), params=resolved, given=given, initial_heading_error_deg=aid)
+
+
+def _defaults(cls) -> dict:
+    import inspect
+
+    sig = inspect.signature(cls.__init__)
+    return {p.name: p.default for p in sig.parameters.values() if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty}
+
+
+def _type_mismatch(v, default) -> str | None:
+    """A description of the expected type if ``v`` does not match the default's type."""
+    if isinstance(default, bool):
+        return None if isinstance(v, bool) else "true or false"
+    if isinstance(default, int):
+        return None if _int(v) else "an integer"
+    if isinstance(default, float):
+        return None if _num(v) else "a number"
+    if isinstance(default, str):
+        return None if isinstance(v, str) else "a string"
+    return None
+
+
+def resolve_path(campaign) -> Path:
+    """A campaign argument → its TOML file: an existing path, or a bare name → reports/NAME.toml."""
+    p = Path(campaign)
+    if p.is_file():
+        return p
+    s = str(campaign)
+    if "/" not in s and "\\" not in s and not p.suffix:
+        candidates = [Path.cwd() / "reports" / f"{s}.toml", Path(__file__).resolve().parent.parent / "reports" / f"{s}.toml"]
+        for c in candidates:
+            if c.is_file():
+                return c
+        raise CampaignError(f"{s}: no such campaign (looked for reports/{s}.toml)")
+    if p.is_dir():
+        raise CampaignError(f"{p}: is a directory, expected a campaign TOML file")
+    raise CampaignError(f"{p}: campaign file not found")
+
+
+def load_campaign(campaign) -> Campaign:
+    """A Campaign from a Campaign, a mapping, a TOML path or a bare name (reports/NAME.toml)."""
+    if isinstance(campaign, Campaign):
+        return campaign
+    if isinstance(campaign, dict):
+        return Campaign.from_mapping(campaign)
+    return Campaign.from_toml(resolve_path(campaign))

@@ -1,0 +1,302 @@
+"""Metrics of one run, and aggregates over runs. Pure functions (numpy / scipy / pandas in, values out).
+
+Per run and evaluation time (``run_metrics``):
+
+- ``heading_err_deg``, ``initial_heading_err_deg``: estimate − truth, wrapped to (−180°, 180°]. The
+  current heading is compared with the true heading at the evaluation time, the initial heading
+  with the true heading at the first sample.
+- ``bias_err_deg_h_{x,y,z}``: estimated − true gyro bias (°/h) at the evaluation time, per body axis
+  (NaN for an absent gyro axis). The truth is the total slowly-varying bias at that time (constant
+  turn-on bias + Gauss–Markov + rate random walk).
+- ``bias_remaining_pct``: the paper's Fig. 5 lower panel, "percentage of gyro bias remaining after the
+  inertial inference correction": 100·‖b̂_h − b_h‖ / ‖b_h‖ over the *horizontal* gyro axes that are
+  present (body x and y — horizontal when level; just x for the planar x–z pair, the paper's single
+  horizontal gyro). The horizontal bias is what masquerades as heading error (δψ ≈ b_E/Ω_h), the
+  vertical one does not. 100 % means nothing was corrected (e.g. an estimator that reports b̂ = 0),
+  0 % a perfect bias estimate. NaN when the true horizontal bias is exactly zero.
+- ``nees``, ``nees_initial``: normalised estimation error squared err²/σ² (1 degree of freedom) of the
+  current and initial heading. NaN when the estimator's σ is not finite and positive (it declares the
+  heading unobservable: there is no consistency to test).
+- ``converged`` (current heading), ``converged_initial``: |err| ≤ 3σ *and* |err| ≤ ``threshold_deg``
+  (default 1°), with err and σ finite.
+- ``failed``: the run raised, or the estimate is not finite, or the current heading did not converge.
+- ``wall_time_s`` (cumulative estimator time up to the evaluation) and ``real_time_factor`` =
+  record time / wall time (how many times faster than real time).
+
+Aggregates over runs: ``rms``, ``median_abs``, ``p95_abs`` each with a percentile-bootstrap
+confidence interval (``bootstrap_ci``, deterministic: a fixed seed), ``nees_summary`` (mean NEES and
+its two-sided χ² band: for n consistent 1-dof NEES values Σ ~ χ²(n), so the mean lies in
+[χ²_{α/2}(n)/n, χ²_{1−α/2}(n)/n]), ``failure_rate`` and ``efficiency`` = CRLB / RMS with the CRLB
+taken as the mean over runs of the per-run bound (1.0 is the physical limit). ``summarize`` applies
+them to a results table (compare.store schema) per grid point × estimator.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+DEFAULT_THRESHOLD_DEG = 1.0
+RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
+DEFAULT_N_BOOT = 1000
+DEFAULT_BOOT_SEED = 20240601
+DEFAULT_LEVEL = 0.95
+
+
+# ---------------------------------------------------------------------------------------------------
+# per run
+def wrap_deg(a):
+    """Wrap degrees to (−180°, 180°]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + 180.0, 360.0) - 180.0
+    return np.where(w == -180.0, 180.0, w)
+
+
+def heading_error_deg(estimate_rad, truth_rad):
+    """Estimate − truth in degrees, wrapped to (−180°, 180°] (the difference is wrapped in radians first)."""
+    d = np.asarray(estimate_rad, dtype=float) - np.asarray(truth_rad, dtype=float)
+    d = np.mod(d + math.pi, 2.0 * math.pi) - math.pi  # (−π, π) up to rounding; exact −π handled by wrap_deg
+    return wrap_deg(np.degrees(d))
+
+
+def nees(err_deg, sigma_deg):
+    """err²/σ² (both in the same unit); NaN where σ is not finite and positive or err is not finite."""
+    e = np.asarray(err_deg, dtype=float)
+    s = np.asarray(sigma_deg, dtype=float)
+    ok = np.isfinite(e) & np.isfinite(s) & (s > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(ok, (e / np.where(ok, s, 1.0)) ** 2, np.nan)
+    return out
+
+
+def converged(err_deg, sigma_deg, threshold_deg: float = DEFAULT_THRESHOLD_DEG):
+    """|err| ≤ 3σ and |err| ≤ threshold, with err and σ finite (elementwise bool)."""
+    e = np.asarray(err_deg, dtype=float)
+    s = np.asarray(sigma_deg, dtype=float)
+    ok = np.isfinite(e) & np.isfinite(s)
+    with np.errstate(invalid="ignore"):
+        return ok & (np.abs(e) <= 3.0 * s) & (np.abs(e) <= threshold_deg)
+
+
+def bias_remaining_pct(bias_est, bias_true, axes=(True, True, True)):
+    """100·‖b̂_h − b_h‖/‖b_h‖ over the present horizontal axes (x, y) of (m, 3) arrays; NaN if ‖b_h‖ = 0."""
+    be = np.atleast_2d(np.asarray(bias_est, dtype=float))
+    bt = np.atleast_2d(np.asarray(bias_true, dtype=float))
+    h = [i for i in (0, 1) if axes[i]]
+    if not h:
+        return np.full(be.shape[0], np.nan)
+    num = np.sqrt(np.sum((be[:, h] - bt[:, h]) ** 2, axis=1))
+    den = np.sqrt(np.sum(bt[:, h] ** 2, axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, 100.0 * num / np.where(den > 0, den, 1.0), np.nan)
+
+
+def run_metrics(
+    times,
+    heading,
+    heading_sigma,
+    initial_heading,
+    initial_heading_sigma,
+    gyro_bias,
+    wall_time,
+    *,
+    true_heading,
+    true_initial_heading,
+    true_gyro_bias,
+    gyro_axes=(True, True, True),
+    threshold_deg: float = DEFAULT_THRESHOLD_DEG,
+) -> dict[str, np.ndarray]:
+    """Per-evaluation-time metrics of one run (arrays of length m). Inputs in rad, rad/s, s.
+
+    ``true_heading``: true heading at each evaluation time (m,); ``true_initial_heading``: scalar;
+    ``true_gyro_bias``: (m, 3) true total gyro bias at each evaluation time.
+    """
+    t = np.asarray(times, dtype=float)
+    m = t.size
+    err = heading_error_deg(heading, true_heading)
+    err0 = heading_error_deg(initial_heading, np.full(m, float(true_initial_heading)))
+    sig = np.degrees(np.asarray(heading_sigma, dtype=float))
+    sig0 = np.degrees(np.asarray(initial_heading_sigma, dtype=float))
+    be = np.asarray(gyro_bias, dtype=float).reshape(m, 3)
+    bt = np.asarray(true_gyro_bias, dtype=float).reshape(m, 3)
+    berr = (be - bt) * RAD_S_TO_DEG_H
+    berr[:, [not a for a in gyro_axes]] = np.nan
+    wall = np.asarray(wall_time, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rtf = np.where(wall > 0, t / np.where(wall > 0, wall, 1.0), np.inf)
+    conv = converged(err, sig, threshold_deg)
+    conv0 = converged(err0, sig0, threshold_deg)
+    finite = np.isfinite(err) & np.isfinite(err0)
+    return {
+        "heading_err_deg": err,
+        "initial_heading_err_deg": err0,
+        "heading_sigma_deg": sig,
+        "initial_heading_sigma_deg": sig0,
+        "nees": nees(err, sig),
+        "nees_initial": nees(err0, sig0),
+        "bias_err_deg_h_x": berr[:, 0],
+        "bias_err_deg_h_y": berr[:, 1],
+        "bias_err_deg_h_z": berr[:, 2],
+        "bias_remaining_pct": bias_remaining_pct(be, bt, gyro_axes),
+        "converged": conv,
+        "converged_initial": conv0,
+        "failed": ~(conv & finite),
+        "wall_time_s": wall,
+        "real_time_factor": rtf,
+    }
+
+
+# ---------------------------------------------------------------------------------------------------
+# aggregates over runs
+def _finite(x) -> np.ndarray:
+    x = np.asarray(x, dtype=float).ravel()
+    return x[np.isfinite(x)]
+
+
+def rms(x) -> float:
+    """Root mean square of the finite values (NaN if none)."""
+    v = _finite(x)
+    return float(np.sqrt(np.mean(v * v))) if v.size else float("nan")
+
+
+def median_abs(x) -> float:
+    v = _finite(x)
+    return float(np.median(np.abs(v))) if v.size else float("nan")
+
+
+def p95_abs(x) -> float:
+    """95th percentile of |x| (linear interpolation) over the finite values."""
+    v = _finite(x)
+    return float(np.percentile(np.abs(v), 95.0)) if v.size else float("nan")
+
+
+def bootstrap_ci(
+    x,
+    stat: Callable[[np.ndarray], float],
+    *,
+    n_boot: int = DEFAULT_N_BOOT,
+    level: float = DEFAULT_LEVEL,
+    seed: int = DEFAULT_BOOT_SEED,
+) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of ``stat`` over the finite values of ``x``.
+
+    Deterministic: the resampling generator is seeded with ``seed``. (NaN, NaN) for fewer than 2
+    values or ``n_boot`` = 0.
+    """
+    v = _finite(x)
+    if v.size < 2 or n_boot < 1:
+        return float("nan"), float("nan")
+    rng = np.random.Generator(np.random.PCG64(seed))
+    idx = rng.integers(0, v.size, size=(n_boot, v.size))
+    vec = _VECTORISED.get(stat)
+    stats = vec(v[idx]) if vec is not None else np.array([stat(v[i]) for i in idx])
+    a = (1.0 - level) / 2.0
+    lo, hi = np.percentile(stats, [100 * a, 100 * (1 - a)])
+    return float(lo), float(hi)
+
+
+# the same statistics over the rows of a (n_boot, n) matrix of resamples (all values finite)
+_VECTORISED = {
+    rms: lambda a: np.sqrt(np.mean(a * a, axis=1)),
+    median_abs: lambda a: np.median(np.abs(a), axis=1),
+    p95_abs: lambda a: np.percentile(np.abs(a), 95.0, axis=1),
+}
+
+
+def with_ci(x, stat, **kw) -> tuple[float, float, float]:
+    """(statistic, ci_low, ci_high)."""
+    lo, hi = bootstrap_ci(x, stat, **kw)
+    return stat(x), lo, hi
+
+
+def chi2_band(n: int, level: float = DEFAULT_LEVEL, dof: int = 1) -> tuple[float, float]:
+    """Two-sided band of the mean of n consistent NEES values of ``dof`` degrees of freedom."""
+    from scipy.stats import chi2
+
+    if n < 1:
+        return float("nan"), float("nan")
+    a = (1.0 - level) / 2.0
+    k = n * dof
+    return float(chi2.ppf(a, k) / n), float(chi2.ppf(1 - a, k) / n)
+
+
+def nees_summary(values, level: float = DEFAULT_LEVEL) -> dict[str, float]:
+    """Mean NEES over the finite values, its χ² band, and whether the mean lies inside it."""
+    v = _finite(values)
+    lo, hi = chi2_band(v.size, level)
+    mean = float(np.mean(v)) if v.size else float("nan")
+    return {"nees_mean": mean, "nees_lo": lo, "nees_hi": hi, "n": int(v.size), "consistent": bool(v.size and lo <= mean <= hi)}
+
+
+def failure_rate(failed) -> float:
+    f = np.asarray(failed, dtype=bool).ravel()
+    return float(np.mean(f)) if f.size else float("nan")
+
+
+def mean_bound(bounds) -> float:
+    """Mean over runs of the bound; inf if any run's bound is inf (unobservable), NaN if none."""
+    b = np.asarray(bounds, dtype=float).ravel()
+    b = b[~np.isnan(b)]
+    if not b.size:
+        return float("nan")
+    return float(np.mean(b))
+
+
+def efficiency(crlb_mean: float, rms_err: float) -> float:
+    """CRLB / RMS (1.0 is the limit); NaN when either is not finite or the RMS is 0."""
+    if not (np.isfinite(crlb_mean) and np.isfinite(rms_err)) or rms_err <= 0:
+        return float("nan")
+    return float(crlb_mean / rms_err)
+
+
+# ---------------------------------------------------------------------------------------------------
+# tables
+def aggregate(group, *, n_boot: int = DEFAULT_N_BOOT, level: float = DEFAULT_LEVEL, seed: int = DEFAULT_BOOT_SEED) -> dict:
+    """Aggregates of one group of rows (one evaluation time of one point × estimator): a flat dict."""
+    kw = dict(n_boot=n_boot, level=level, seed=seed)
+    e0 = group["initial_heading_err_deg"].to_numpy(float)
+    e1 = group["heading_err_deg"].to_numpy(float)
+    out: dict = {"runs": int(len(group))}
+    for name, x in (("initial", e0), ("heading", e1)):
+        r, rlo, rhi = with_ci(x, rms, **kw)
+        out[f"rms_{name}_deg"], out[f"rms_{name}_lo"], out[f"rms_{name}_hi"] = r, rlo, rhi
+        m, mlo, mhi = with_ci(x, median_abs, **kw)
+        out[f"median_{name}_deg"], out[f"median_{name}_lo"], out[f"median_{name}_hi"] = m, mlo, mhi
+        p, plo, phi = with_ci(x, p95_abs, **kw)
+        out[f"p95_{name}_deg"], out[f"p95_{name}_lo"], out[f"p95_{name}_hi"] = p, plo, phi
+    out["crlb_initial_deg"] = mean_bound(group["crlb_initial_heading_deg"])
+    out["crlb_heading_deg"] = mean_bound(group["crlb_heading_deg"])
+    out["efficiency_initial"] = efficiency(out["crlb_initial_deg"], out["rms_initial_deg"])
+    out["efficiency_heading"] = efficiency(out["crlb_heading_deg"], out["rms_heading_deg"])
+    for col, name in (("nees", "nees"), ("nees_initial", "nees_initial")):
+        s = nees_summary(group[col], level)
+        out[f"{name}_mean"], out[f"{name}_lo"], out[f"{name}_hi"] = s["nees_mean"], s["nees_lo"], s["nees_hi"]
+    out["failure_rate"] = failure_rate(group["failed"])
+    out["bias_remaining_pct"] = float(np.nanmean(group["bias_remaining_pct"])) if np.isfinite(group["bias_remaining_pct"].to_numpy(float)).any() else float("nan")
+    w = _finite(group["wall_time_s"])
+    out["wall_time_s"] = float(np.mean(w)) if w.size else float("nan")
+    return out
+
+
+def summarize(df, by=("point", "estimator"), at: str = "last", **kw):
+    """Aggregates per group (default grid point × estimator) of a results table (compare.store schema).
+
+    at="last": only each group's last evaluation time; at="all": one row per evaluation time too.
+    """
+    import pandas as pd
+
+    by = list(by)
+    if df is None or len(df) == 0:
+        return pd.DataFrame(columns=by + ["t_s", "runs"])
+    rows = []
+    for keys, g in df.groupby(by, sort=True, dropna=False):
+        keys = keys if isinstance(keys, tuple) else (keys,)
+        times = sorted(g["t_s"].unique())
+        if at == "last":
+            times = times[-1:]
+        for t in times:
+            gt = g[g["t_s"] == t]
+            rows.append({**dict(zip(by, keys)), "t_s": float(t), **aggregate(gt, **kw)})
+    return pd.DataFrame(rows)

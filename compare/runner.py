@@ -1,0 +1,533 @@
+"""Run a campaign into the results store: serially, on local processes, or on a Dask cluster.
+
+The unit of work is one (grid point, seed): the scenario is generated once, its Cramér–Rao bound
+computed once, and every estimator of the campaign whose run key is not yet in the store runs on
+that same data (``execute_unit``). Estimators get ``truth.sensor`` (the spec's sensor model) as their
+noise model and never the truth. An exception inside an estimator is caught and recorded in its rows
+(failed=True, error="Type: message"); it never stops the campaign.
+
+Executors (``executor=``):
+
+- ``serial``: in this process.
+- ``processes`` (default): a ``concurrent.futures.ProcessPoolExecutor`` of ``jobs`` workers (default
+  all cores), started with "spawn" and one BLAS/OpenMP thread each.
+- ``dask``: ``scheduler="tcp://host:8786"`` for a running cluster (its workers need northbench
+  installed), else a ``LocalCluster(n_workers=jobs or 2, threads_per_worker=1)``. Each unit is its
+  own task (a key derived from its content, pure=False); results stream back with ``as_completed``.
+
+Only a bounded number of units is in flight, and each result is written to its own Parquet file as
+soon as it arrives (compare.store), so memory does not grow with the number of runs, and the same
+campaign gives bit-identical rows on every executor (timing columns aside). Ctrl-C stops cleanly:
+what is written stays, the rest is computed by the next run. A tqdm progress bar is shown when
+stderr is a terminal; a summary table (per grid point × estimator, last evaluation time) is printed
+at the end.
+
+Python API: ``run_campaign(campaign, executor="serial", results=None, jobs=None, scheduler=None,
+quick=False) -> DataFrame`` (the campaign's rows, from the store). CLI: ``run_command(args)``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import warnings
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+
+import numpy as np
+
+from .campaign import Campaign, CampaignError, Unit, aiding_uniform, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
+from .metrics import run_metrics, summarize
+from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning
+
+EXECUTORS = ("serial", "processes", "dask")
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
+MAX_ERROR_CHARS = 500
+IN_FLIGHT_PER_WORKER = 2
+
+
+# ---------------------------------------------------------------------------------------------------
+# one unit of work (runs in a worker)
+def execute_unit(unit: Unit) -> list[tuple[str, dict, list[str]]]:
+    """Generate the unit's scenario once, run every task on it. → [(key, columns, grid_keys)]."""
+    from estimators import registry
+    from scenarios import ScenarioSpec, generate
+    from scenarios.crlb import heading_bound
+
+    from .truthfile import bound_model
+
+    times = np.asarray(unit.eval_times, dtype=float)
+    m = times.size
+    try:
+        spec = ScenarioSpec.from_mapping(unit.spec, where="scenario")
+        record, truth = generate(spec, run_seed(unit.root_seed, unit.spec, unit.seed_index))
+    except Exception as e:
+        msg = _err(e, "scenario: ")
+        return [(t.key, _rows(unit, t, times, None, None, None, msg), list(unit.point)) for t in unit.tasks]
+    crlb0 = crlb1 = np.full(m, np.nan)
+    model = bound_model(truth)
+    if model is None:
+        crlb0 = crlb1 = np.full(m, np.inf)
+    else:
+        try:
+            b = heading_bound(truth, model=model, eval_times=times, bin_s=unit.bound_bin_s)
+            crlb0, crlb1 = np.degrees(b.initial), np.degrees(b.current)
+        except Exception:
+            pass  # the bound stays NaN; the runs still count
+    ctx = {
+        "true_heading": truth.heading_at(times),
+        "true_initial_heading": truth.heading0,
+        "true_gyro_bias": truth.gyro_bias_at(times),
+        "gyro_axes": tuple(truth.sensor.gyro.present),
+        "crlb0": crlb0,
+        "crlb1": crlb1,
+    }
+    u_aid = aiding_uniform(unit.root_seed, unit.spec, unit.seed_index)
+    out = []
+    for task in unit.tasks:
+        cfg = task.estimator
+        params = dict(cfg.given)
+        aid = np.nan
+        if cfg.initial_heading_error_deg is not None:
+            e = cfg.initial_heading_error_deg
+            aid = float(_wrap_deg(np.degrees(truth.heading0) + e * u_aid))
+            params["initial_heading_deg"] = aid
+            params["initial_heading_sigma_deg"] = e
+        try:
+            est = registry.make(cfg.name, **params)
+            res = est.align(record, truth.latitude, truth.sensor, times)
+            cols = _rows(unit, task, times, res, ctx, aid, "")
+        except Exception as e:
+            cols = _rows(unit, task, times, None, ctx, aid, _err(e))
+        out.append((task.key, cols, list(unit.point)))
+    return out
+
+
+def _wrap_deg(a):
+    w = np.mod(a + 180.0, 360.0) - 180.0
+    return 180.0 if w == -180.0 else w
+
+
+def _err(e: BaseException, prefix: str = "") -> str:
+    msg = " ".join(f"{type(e).__name__}: {e}".split())
+    return (prefix + msg)[:MAX_ERROR_CHARS]
+
+
+def _grid_value(v):
+    if isinstance(v, (list, tuple, dict)):
+        return canonical_json(v)
+    return v
+
+
+def _rows(unit: Unit, task, times, res, ctx, aid, error: str) -> dict:
+    """The columns (compare.store schema) of one run: one row per evaluation time."""
+    m = times.size
+    nan = np.full(m, np.nan)
+    cfg = task.estimator
+    cols: dict = {
+        "campaign": [unit.campaign] * m,
+        "point": [unit.point_json] * m,
+        "estimator": [cfg.label] * m,
+        "seed_index": [unit.seed_index] * m,
+        "t_s": times.tolist(),
+        "key": [task.key] * m,
+    }
+    for g, v in unit.point.items():
+        cols[g] = [_grid_value(v)] * m
+    cols.update(
+        {
+            "estimator_name": [cfg.name] * m,
+            "estimator_version": [cfg.version] * m,
+            "params": [canonical_json(cfg.params)] * m,
+            "initial_heading_error_deg": [cfg.initial_heading_error_deg if cfg.initial_heading_error_deg is not None else np.nan] * m,
+            "aid_heading_deg": [aid if aid is not None else np.nan] * m,
+            "scenario": [canonical_json(unit.spec)] * m,
+            "seed": [canonical_json(unit.seed_identity)] * m,
+        }
+    )
+    deg = np.degrees
+    if ctx is not None:
+        cols["heading_true_deg"] = deg(ctx["true_heading"])
+        cols["initial_heading_true_deg"] = np.full(m, deg(ctx["true_initial_heading"]))
+        cols["crlb_heading_deg"] = np.asarray(ctx["crlb1"], dtype=float)
+        cols["crlb_initial_heading_deg"] = c0 = np.asarray(ctx["crlb0"], dtype=float)
+        e = cfg.initial_heading_error_deg
+        with np.errstate(divide="ignore"):
+            cols["crlb_initial_heading_aided_deg"] = c0 if e is None else 1.0 / np.sqrt(1.0 / c0**2 + 1.0 / e**2)
+    else:
+        for c in ("heading_true_deg", "initial_heading_true_deg", "crlb_heading_deg", "crlb_initial_heading_deg", "crlb_initial_heading_aided_deg"):
+            cols[c] = nan
+    if res is not None:
+        mt = run_metrics(
+            times,
+            res.heading,
+            res.heading_sigma,
+            res.initial_heading,
+            res.initial_heading_sigma,
+            res.gyro_bias,
+            res.wall_time,
+            true_heading=ctx["true_heading"],
+            true_initial_heading=ctx["true_initial_heading"],
+            true_gyro_bias=ctx["true_gyro_bias"],
+            gyro_axes=ctx["gyro_axes"],
+            threshold_deg=unit.threshold_deg,
+        )
+        bs = np.asarray(res.gyro_bias_sigma, dtype=float).reshape(m, 3) * (180.0 / np.pi * 3600.0)
+        cols["heading_est_deg"] = deg(res.heading)
+        cols["initial_heading_est_deg"] = deg(res.initial_heading)
+        for c in ("heading_err_deg", "heading_sigma_deg", "initial_heading_err_deg", "initial_heading_sigma_deg", "nees", "nees_initial"):
+            cols[c] = mt[c]
+        for i, a in enumerate("xyz"):
+            cols[f"bias_err_deg_h_{a}"] = mt[f"bias_err_deg_h_{a}"]
+            cols[f"bias_sigma_deg_h_{a}"] = bs[:, i]
+        cols["bias_remaining_pct"] = mt["bias_remaining_pct"]
+        cols["converged"] = mt["converged"]
+        cols["converged_initial"] = mt["converged_initial"]
+        cols["failed"] = mt["failed"]
+        cols["wall_time_s"] = mt["wall_time_s"]
+        cols["real_time_factor"] = mt["real_time_factor"]
+    else:
+        for c in (
+            "heading_est_deg",
+            "initial_heading_est_deg",
+            "heading_err_deg",
+            "heading_sigma_deg",
+            "initial_heading_err_deg",
+            "initial_heading_sigma_deg",
+            "nees",
+            "nees_initial",
+            "bias_err_deg_h_x",
+            "bias_err_deg_h_y",
+            "bias_err_deg_h_z",
+            "bias_sigma_deg_h_x",
+            "bias_sigma_deg_h_y",
+            "bias_sigma_deg_h_z",
+            "bias_remaining_pct",
+            "wall_time_s",
+            "real_time_factor",
+        ):
+            cols[c] = nan
+        cols["converged"] = np.zeros(m, dtype=bool)
+        cols["converged_initial"] = np.zeros(m, dtype=bool)
+        cols["failed"] = np.ones(m, dtype=bool)
+    cols["error"] = [error] * m
+    return cols
+
+
+# ---------------------------------------------------------------------------------------------------
+# executors: generators of (unit, result or exception)
+def _iter_serial(units):
+    for u in units:
+        try:
+            res = execute_unit(u)
+        except Exception as e:  # outside any estimator: a bug, reported, the campaign goes on
+            res = e
+        yield u, res
+
+
+def _worker_init():
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+class _ThreadEnv:
+    """Set one-thread BLAS/OpenMP variables while workers are being spawned (they inherit them)."""
+
+    def __enter__(self):
+        self.saved = {k: os.environ.get(k) for k in THREAD_ENV}
+        os.environ.update(THREAD_ENV)
+        return self
+
+    def __exit__(self, *exc):
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        return False
+
+
+def _iter_processes(units, jobs):
+    import multiprocessing as mp
+
+    jobs = jobs or os.cpu_count() or 1
+    limit = jobs * IN_FLIGHT_PER_WORKER
+    with _ThreadEnv():
+        ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+        pending: dict = {}
+        it = iter(units)
+        exhausted = False
+        try:
+            while True:
+                while not exhausted and len(pending) < limit:
+                    try:
+                        u = next(it)
+                    except StopIteration:
+                        exhausted = True
+                        break
+                    pending[ex.submit(execute_unit, u)] = u
+                if not pending:
+                    break
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    u = pending.pop(f)
+                    try:
+                        res = f.result()
+                    except Exception as e:  # e.g. a worker killed by a crash in native code
+                        res = e
+                    yield u, res
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            procs = list(getattr(ex, "_processes", {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                try:
+                    p.terminate()
+                except Exception:
+                    pass
+            raise
+        else:
+            ex.shutdown(wait=True)
+
+
+def _iter_dask(units, jobs, scheduler):
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    with _ThreadEnv():
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except Exception as e:
+                raise ValueError(f"--scheduler {scheduler}: cannot connect to the Dask scheduler ({' '.join(str(e).split())})") from None
+        else:
+            cluster = LocalCluster(
+                n_workers=jobs or 2,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = Client(cluster)
+    try:
+        nworkers = max(1, len(client.scheduler_info().get("workers", {})) or (jobs or 2))
+        limit = nworkers * IN_FLIGHT_PER_WORKER
+        it = iter(units)
+        owner: dict = {}
+
+        def submit():
+            try:
+                u = next(it)
+            except StopIteration:
+                return None
+            key = f"northbench-unit-{u.id}-{content_hash([t.key for t in u.tasks], 12)}"
+            f = client.submit(execute_unit, u, key=key, pure=False)
+            owner[f.key] = u
+            return f
+
+        first = [f for f in (submit() for _ in range(limit)) if f is not None]
+        ac = as_completed(first)
+        for f in ac:
+            u = owner.pop(f.key)
+            try:
+                res = f.result()
+            except Exception as e:
+                res = e
+            f.release()
+            nxt = submit()
+            if nxt is not None:
+                ac.add(nxt)
+            yield u, res
+    finally:
+        try:
+            client.close()
+        except Exception:
+            pass
+        if cluster is not None:
+            try:
+                cluster.close()
+            except Exception:
+                pass
+
+
+# ---------------------------------------------------------------------------------------------------
+def _progress(total: int, enabled):
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled or total == 0:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True, leave=False)
+
+
+class RunStats:
+    def __init__(self):
+        self.planned = 0
+        self.stored = 0
+        self.computed = 0
+        self.lost = 0
+        self.lost_messages: list[str] = []
+        self.elapsed_s = 0.0
+        self.interrupted = False
+
+
+def run_campaign(
+    campaign,
+    executor: str = "serial",
+    results=None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    quick: bool = False,
+    progress: bool | None = None,
+    stats: RunStats | None = None,
+):
+    """Run ``campaign`` (a Campaign, a mapping, a TOML path or a bare name) into the results store.
+
+    Computes only the runs whose key has no valid file under ``results/<campaign>/`` (default
+    ./results), and returns this campaign's rows (all its keys, computed now or before) as a
+    DataFrame in the compare.store schema.
+    """
+    camp: Campaign = load_campaign(campaign)
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ValueError(f"--jobs: expected a positive number of workers, got {jobs!r}")
+    if scheduler and executor != "dask":
+        raise ValueError("--scheduler: a Dask scheduler address needs --executor dask")
+    st = stats if stats is not None else RunStats()
+    t0 = time.perf_counter()
+    store = ResultsStore(results if results is not None else DEFAULT_RESULTS, camp.name)
+    if store.root.exists() and not store.root.is_dir():
+        raise ValueError(f"--results {store.root}: exists and is not a directory")
+    if store.dir.exists() and not store.dir.is_dir():
+        raise ValueError(f"{store.dir}: exists and is not a directory")
+    all_keys = camp.keys(quick)
+    st.planned = len(all_keys)
+    done = store.scan(set(all_keys), retire=True)
+    st.stored = len(done)
+    todo = st.planned - st.stored
+
+    def units():
+        for u in camp.units(quick):
+            missing = [t for t in u.tasks if t.key not in done]
+            if missing:
+                u.tasks = missing
+                yield u
+
+    bar = _progress(todo, progress)
+    if todo == 0:
+        stream = iter(())  # nothing to compute: no pool, no cluster
+    elif executor == "serial":
+        stream = _iter_serial(units())
+    elif executor == "processes":
+        stream = _iter_processes(units(), jobs)
+    else:
+        stream = _iter_dask(units(), jobs, scheduler)
+    try:
+        for u, res in stream:
+            if isinstance(res, BaseException):
+                st.lost += len(u.tasks)
+                st.lost_messages.append(f"point {u.point_json} seed {u.seed_index}: {_err(res)}")
+            else:
+                for key, cols, grid_keys in res:
+                    store.write(key, cols, grid_keys)
+                    st.computed += 1
+            if bar is not None:
+                bar.update(len(u.tasks))
+    except KeyboardInterrupt:
+        st.interrupted = True
+        raise
+    finally:
+        close = getattr(stream, "close", None)
+        if close is not None:
+            close()
+        if bar is not None:
+            bar.close()
+        st.elapsed_s = time.perf_counter() - t0
+    return store.load(all_keys)
+
+
+# ---------------------------------------------------------------------------------------------------
+SUMMARY_COLUMNS = [
+    ("point", "point"),
+    ("estimator", "estimator"),
+    ("t_s", "t (s)"),
+    ("runs", "runs"),
+    ("rms_initial_deg", "RMS init (deg)"),
+    ("crlb_initial_deg", "CRLB (deg)"),
+    ("efficiency_initial", "efficiency"),
+    ("nees_initial_mean", "NEES init"),
+    ("failure_rate", "fail"),
+    ("wall_time_s", "wall (s)"),
+]
+
+
+def summary_table(df, order=None) -> str:
+    """The end-of-run table: per grid point × estimator at the last evaluation time."""
+    import json
+
+    if df is None or len(df) == 0:
+        return "(no results)"
+    s = summarize(df, by=("point", "estimator"), at="last", n_boot=0)  # the table shows no intervals
+    if order:
+        rank = {lab: i for i, lab in enumerate(order)}
+        s = s.assign(_r=s["estimator"].map(lambda x: rank.get(x, len(rank)))).sort_values(["point", "_r"], kind="stable").drop(columns="_r")
+
+    def pt(p):
+        try:
+            d = json.loads(p)
+        except Exception:
+            return str(p)
+        return ", ".join(f"{k}={v}" for k, v in d.items()) or "-"
+
+    s = s.assign(point=s["point"].map(pt))
+    t = s[[c for c, _ in SUMMARY_COLUMNS]].rename(columns=dict(SUMMARY_COLUMNS))
+    t["fail"] = (100 * t["fail"]).map(lambda x: f"{x:.0f}%")
+    try:
+        from tabulate import tabulate
+
+        return tabulate(t, headers="keys", tablefmt="simple", showindex=False, floatfmt=".4g")
+    except ImportError:  # pragma: no cover
+        return t.to_string(index=False)
+
+
+def run_command(args) -> int:
+    """``northbench run CAMPAIGN [--executor E] [--scheduler A] [-j N] [--results DIR] [--quick]``."""
+    camp = load_campaign(args.campaign)
+    results = getattr(args, "results", None) or DEFAULT_RESULTS
+    executor = getattr(args, "executor", None) or "processes"
+    quick = bool(getattr(args, "quick", False))
+    st = RunStats()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"northbench: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", StoreWarning)
+        warnings.showwarning = show
+        try:
+            df = run_campaign(camp, executor=executor, results=results, jobs=getattr(args, "jobs", None), scheduler=getattr(args, "scheduler", None), quick=quick, stats=st)
+        except KeyboardInterrupt:
+            print(
+                f"northbench: interrupted: {st.stored + st.computed} of {st.planned} runs are in {Path(results) / camp.name}; run again to finish",
+                file=sys.stderr,
+            )
+            return 130
+    n = camp.n_runs(quick)
+    print(
+        f"{camp.name}: {st.planned} runs ({len(camp.points)} point(s) x {n} seed(s) x {len(camp.estimators)} estimator(s)); "
+        f"{st.computed} computed, {st.stored} already stored; {executor} executor, {st.elapsed_s:.1f} s; results in {Path(results) / camp.name}"
+    )
+    print(summary_table(df, order=[e.label for e in camp.estimators]))
+    if st.lost:
+        for m in st.lost_messages[:5]:
+            print(f"northbench: warning: unit lost: {m}", file=sys.stderr)
+        print(f"northbench: error: {st.lost} run(s) could not be computed (see the warnings above); run again to retry", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,313 @@
+"""The results store: one Parquet file per run under ``RESULTS/<campaign>/<key>.parquet``.
+
+A *run* is one estimator configuration on one scenario realisation (grid point × seed); its file holds
+one row per evaluation time. The file name is the run's content key (compare.campaign: a hash of
+everything that determines the numbers), so a rerun computes only the keys that have no file, and a
+campaign interrupted at any moment — even by SIGKILL — resumes where it stopped.
+
+Writes are atomic: the table goes to a hidden temporary file in the same directory, is flushed and
+fsync'ed, then ``os.replace``'d onto its final name; a reader never sees a half-written file. Left-over
+temporaries of a killed writer (``.<key>.<pid>.tmp``) are removed by the next ``scan``. A file that
+cannot be read (truncated, corrupted, or not holding its own key) is reported with a warning
+(``StoreWarning``), renamed to ``<key>.parquet.corrupt`` and its run recomputed. Files of keys the
+campaign no longer has (its configuration changed, or an estimator's version or defaults did) are
+renamed to ``<key>.parquet.stale`` when the campaign is run, so ``load`` and any ``*.parquet`` glob see
+exactly the current runs; they are renamed back, not recomputed, if that configuration returns.
+
+Schema (one row per run × evaluation time; angles in degrees, biases in °/h):
+
+column                           type      meaning
+campaign                         string    campaign name
+point                            string    JSON (sorted keys) of this grid point's values, "{}" without a grid
+estimator                        string    estimator label (the ``label`` key; default the registry name)
+seed_index                       int64     run index within the point, 0 .. runs−1
+t_s                              float64   evaluation time, s from the record start
+key                              string    the run's content key (= file name)
+<grid key> …                     any       one column per grid key with this point's value (lists as JSON)
+estimator_name                   string    registry name ("lm", "ekf", …)
+estimator_version                string    the estimator class's ``version``
+params                           string    JSON of the resolved hyper-parameters (defaults filled in)
+initial_heading_error_deg        float64   aiding half-width e given to filters (NaN: no aiding)
+aid_heading_deg                  float64   the initial heading handed to the estimator (truth + U(−e, e)), NaN: none
+scenario                         string    JSON of the full scenario spec (scenarios.ScenarioSpec.to_dict)
+seed                             string    JSON of the seed identity {root, spawn_key}
+heading_true_deg                 float64   true heading at t_s
+heading_est_deg                  float64   estimated heading at t_s
+heading_err_deg                  float64   estimate − truth wrapped to (−180, 180]
+heading_sigma_deg                float64   estimator's 1σ (inf: declared unobservable)
+initial_heading_true_deg         float64   true heading at the first sample
+initial_heading_est_deg          float64   estimated initial heading (as known at t_s)
+initial_heading_err_deg          float64   wrapped error of the initial heading
+initial_heading_sigma_deg        float64   its 1σ
+crlb_heading_deg                 float64   Cramér–Rao bound (1σ) on the heading at t_s (inf: unobservable)
+crlb_initial_heading_deg         float64   bound on the initial heading given the data up to t_s
+crlb_initial_heading_aided_deg   float64   the same with the aiding prior N(·, e²) of an aided filter added
+                                           (exact for the initial heading: (1/crlb² + 1/e²)^−½); = crlb
+                                           without aiding. An aided filter can beat the unaided bound.
+nees, nees_initial               float64   err²/σ² (NaN when σ is not finite)
+bias_err_deg_h_x/_y/_z           float64   estimated − true gyro bias at t_s (NaN for an absent axis)
+bias_sigma_deg_h_x/_y/_z         float64   the estimator's 1σ on the bias
+bias_remaining_pct               float64   100·|b̂_h − b_h|/|b_h| over the horizontal gyro axes (paper Fig. 5)
+converged, converged_initial     bool      |err| ≤ 3σ and ≤ the campaign's threshold (current / initial)
+failed                           bool      raised, non-finite, or the current heading did not converge
+error                            string    the exception ("Type: message") when the estimator raised, else ""
+wall_time_s                      float64   estimator wall time up to t_s (not deterministic)
+real_time_factor                 float64   t_s / wall_time_s (not deterministic)
+
+
+Only ``wall_time_s`` and ``real_time_factor`` vary between executions; every other column is a
+deterministic function of the key.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import warnings
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+DEFAULT_RESULTS = "results"
+SUFFIX = ".parquet"
+STALE = ".stale"
+_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+# (column, arrow type) for the fixed columns, in file order; grid columns are inserted after "key"
+LEAD_COLUMNS = [
+    ("campaign", pa.string()),
+    ("point", pa.string()),
+    ("estimator", pa.string()),
+    ("seed_index", pa.int64()),
+    ("t_s", pa.float64()),
+    ("key", pa.string()),
+]
+TAIL_COLUMNS = [
+    ("estimator_name", pa.string()),
+    ("estimator_version", pa.string()),
+    ("params", pa.string()),
+    ("initial_heading_error_deg", pa.float64()),
+    ("aid_heading_deg", pa.float64()),
+    ("scenario", pa.string()),
+    ("seed", pa.string()),
+    ("heading_true_deg", pa.float64()),
+    ("heading_est_deg", pa.float64()),
+    ("heading_err_deg", pa.float64()),
+    ("heading_sigma_deg", pa.float64()),
+    ("initial_heading_true_deg", pa.float64()),
+    ("initial_heading_est_deg", pa.float64()),
+    ("initial_heading_err_deg", pa.float64()),
+    ("initial_heading_sigma_deg", pa.float64()),
+    ("crlb_heading_deg", pa.float64()),
+    ("crlb_initial_heading_deg", pa.float64()),
+    ("crlb_initial_heading_aided_deg", pa.float64()),
+    ("nees", pa.float64()),
+    ("nees_initial", pa.float64()),
+    ("bias_err_deg_h_x", pa.float64()),
+    ("bias_err_deg_h_y", pa.float64()),
+    ("bias_err_deg_h_z", pa.float64()),
+    ("bias_sigma_deg_h_x", pa.float64()),
+    ("bias_sigma_deg_h_y", pa.float64()),
+    ("bias_sigma_deg_h_z", pa.float64()),
+    ("bias_remaining_pct", pa.float64()),
+    ("converged", pa.bool_()),
+    ("converged_initial", pa.bool_()),
+    ("failed", pa.bool_()),
+    ("error", pa.string()),
+    ("wall_time_s", pa.float64()),
+    ("real_time_factor", pa.float64()),
+]
+FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS]
+TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
+
+
+class StoreWarning(UserWarning):
+    """A results file was unreadable and will be recomputed."""
+
+
+def _arrow_table(columns: dict, grid_keys=()) -> pa.Table:
+    """An Arrow table with the fixed schema (grid columns, typed by inference, after ``key``)."""
+    fields, arrays = [], []
+    for name, typ in LEAD_COLUMNS:
+        fields.append(pa.field(name, typ))
+        arrays.append(pa.array(columns[name], type=typ))
+    for g in grid_keys:
+        arr = pa.array(columns[g])
+        if arr.type == pa.null():
+            arr = arr.cast(pa.string())
+        fields.append(pa.field(g, arr.type))
+        arrays.append(arr)
+    for name, typ in TAIL_COLUMNS:
+        fields.append(pa.field(name, typ))
+        arrays.append(pa.array(columns[name], type=typ))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+class ResultsStore:
+    """The files of one campaign under ``root/<campaign>/``."""
+
+    def __init__(self, root=None, campaign: str = "default"):
+        if not NAME_RE.match(campaign):
+            raise ValueError(f"campaign name {campaign!r}: expected letters, digits, '.', '_' or '-'")
+        self.root = Path(root if root is not None else DEFAULT_RESULTS)
+        self.campaign = campaign
+        self.dir = self.root / campaign
+
+    def path(self, key: str) -> Path:
+        return self.dir / f"{key}{SUFFIX}"
+
+    # --- writing -------------------------------------------------------------------------------
+    def write(self, key: str, columns: dict, grid_keys=()) -> Path:
+        """Write one run's rows atomically (temp file in the same directory, fsync, os.replace)."""
+        table = _arrow_table(columns, grid_keys)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        final = self.path(key)
+        tmp = self.dir / f".{key}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "wb") as f:
+                pq.write_table(table, f, compression="zstd")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, final)
+        except BaseException:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+            raise
+        return final
+
+    # --- reading -------------------------------------------------------------------------------
+    def read(self, key: str) -> pd.DataFrame:
+        """The rows of one run; raises if the file is missing or unreadable."""
+        p = self.path(key)
+        table = pq.read_table(p)
+        _check_table(table, key, p)
+        return table.to_pandas()
+
+    def scan(self, keys=None, retire: bool = False) -> set[str]:
+        """Keys with a valid file (all of them, or those among ``keys``).
+
+        Removes left-over temporary files; a file that cannot be read is renamed to
+        ``*.parquet.corrupt`` with a StoreWarning so that its run is recomputed. With ``retire`` (and
+        ``keys``), files of other keys — runs of an earlier configuration of the campaign, or of an
+        estimator version since replaced — are renamed to ``<key>.parquet.stale``, so the directory's
+        ``*.parquet`` files are exactly the campaign's current runs; a wanted key whose file was
+        retired earlier is renamed back instead of recomputed.
+        """
+        if not self.dir.is_dir():
+            return set()
+        wanted = None if keys is None else set(keys)
+        done: set[str] = set()
+        for entry in os.scandir(self.dir):
+            name = entry.name
+            if _TMP_RE.match(name):
+                _remove_stale_tmp(entry.path)
+                continue
+            revive = False
+            if name.endswith(SUFFIX + STALE):
+                key = name[: -len(SUFFIX + STALE)]
+                if wanted is None or key not in wanted or os.path.exists(self.path(key)):
+                    continue
+                revive = True
+            elif name.endswith(SUFFIX):
+                key = name[: -len(SUFFIX)]
+            else:
+                continue
+            if wanted is not None and key not in wanted:
+                if retire:
+                    try:
+                        os.replace(entry.path, entry.path + STALE)
+                    except OSError:
+                        pass
+                continue
+            try:
+                table = pq.read_table(entry.path)
+                _check_table(table, key, entry.path)
+            except Exception as e:  # truncated, corrupted, foreign
+                bad = str(self.path(key)) + ".corrupt"
+                try:
+                    os.replace(entry.path, bad)
+                except OSError:
+                    pass
+                warnings.warn(f"{entry.path}: unreadable results file ({' '.join(str(e).split())[:160]}); moved to {Path(bad).name}, its run will be recomputed", StoreWarning, stacklevel=2)
+                continue
+            if revive:
+                os.replace(entry.path, self.path(key))
+            done.add(key)
+        return done
+
+    def load(self, keys=None) -> pd.DataFrame:
+        return _load_dir(self.dir, keys)
+
+
+def _check_table(table: pa.Table, key: str, path) -> None:
+    if table.num_rows < 1:
+        raise ValueError(f"{path}: no rows")
+    missing = [c for c in ("key", "t_s", "estimator") if c not in table.column_names]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}")
+    keys = set(table.column("key").to_pylist())
+    if keys != {key}:
+        raise ValueError(f"{path}: holds keys {sorted(keys)[:3]}, not its own {key}")
+
+
+def _remove_stale_tmp(path: str) -> None:
+    """Remove a writer's temp file unless that writer (pid in the name) is still alive."""
+    try:
+        pid = int(path.rsplit(".", 2)[-2])
+    except ValueError:
+        pid = -1
+    if pid > 0 and pid != os.getpid():
+        try:
+            os.kill(pid, 0)
+            return  # a live process may still be writing it
+        except (ProcessLookupError, PermissionError):
+            pass
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def _load_dir(d: Path, keys=None) -> pd.DataFrame:
+    if not d.is_dir():
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    wanted = None if keys is None else set(keys)
+    frames = []
+    for p in sorted(d.glob(f"*{SUFFIX}")):
+        key = p.name[: -len(SUFFIX)]
+        if wanted is not None and key not in wanted:
+            continue
+        try:
+            t = pq.read_table(p)
+            _check_table(t, key, p)
+        except Exception as e:
+            warnings.warn(f"{p}: unreadable results file skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=3)
+            continue
+        frames.append(t.to_pandas())
+    if not frames:
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    df = pd.concat(frames, ignore_index=True)
+    return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
+
+
+def load(results_dir=None, campaign: str | None = None) -> pd.DataFrame:
+    """All rows under ``results_dir`` (default ./results), or one campaign's, as one DataFrame.
+
+    Rows are sorted by campaign, point, estimator, seed_index, t_s. Unreadable files are skipped with
+    a StoreWarning (the next ``northbench run`` recomputes them).
+    """
+    root = Path(results_dir if results_dir is not None else DEFAULT_RESULTS)
+    if campaign is not None:
+        return _load_dir(root / campaign)
+    if not root.is_dir():
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    frames = [f for f in (_load_dir(d) for d in sorted(root.iterdir()) if d.is_dir()) if len(f)]
+    if not frames:
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    df = pd.concat(frames, ignore_index=True)
+    return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
