@@ -6,6 +6,9 @@ components. Needs two horizontal gyros (spatial only) and a static platform: mot
 (declared expected failure "rotating"). 1σ from the noise model: the bias prior and the ARW over
 the window, σ_ψ² = (σ_b² + N²/T) / Ω_h², plus the levelling term from the accelerometer bias.
 The gyro bias cannot be separated from the Earth rate: it is reported as 0 with its prior σ.
+When the window shows motion (the integrated gyro wanders from its mean-rate line by more than
+0.5° or 6·N·√T, or the mean rate exceeds the Earth rate by more than the bias and noise allow), the
+answer is reported as unknown: heading 0 with the σ of a uniform heading.
 """
 
 from __future__ import annotations
@@ -18,9 +21,13 @@ from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 
 
+MOTION_LIMIT_RAD = np.radians(0.5)
+UNIFORM_SIGMA = np.pi / np.sqrt(3.0)  # a heading uniform on the circle: what a turned window knows
+
+
 class Coarse(Estimator):
     name = "coarse"
-    version = "1.0"
+    version = "1.1"
     models = ("spatial",)
     summary = "analytic static alignment: levelling from mean specific force, heading from the levelled mean gyro (eq. 1)"
     online = True
@@ -50,6 +57,17 @@ class Coarse(Estimator):
                 out.add(0.0, np.inf, 0.0, np.inf, np.zeros(3), sb)
                 continue
             w = (cg[k] - cg[j]) / T
+            # the static assumption: the attitude may not wander from the mean-rate line by more than
+            # the noise would make it; a turn makes the mean gyro vector meaningless
+            wander = cg[j : k + 1] - cg[j] - np.outer(t[j : k + 1] - t[j], w)
+            turned = float(np.max(np.linalg.norm(wander, axis=1)))
+            # ... and a steady turn shows as a mean rate well above what the Earth and the bias allow
+            spinning = np.linalg.norm(w) > OMEGA_IE + 5.0 * float(np.linalg.norm(sb)) + 5.0 * float(np.max(N)) / np.sqrt(T)
+            if spinning or turned > max(MOTION_LIMIT_RAD, 6.0 * float(np.max(N)) * np.sqrt(T)):
+                out.info["motion_detected_rad"] = turned
+                u = UNIFORM_SIGMA
+                out.add(0.0, u, 0.0, u, np.zeros(3), sb)
+                continue
             f = (ca[k] - ca[j]) / T
             roll, pitch = level_from_specific_force(f)
             C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)

@@ -18,14 +18,14 @@ import gtsam
 import numpy as np
 
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .lm import CoarseSearch, node_at, spatial_noise
+from .lm import CoarseSearch, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
 from .spatial_graph import B, R, SpatialFactors
 
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.0"
+    version = "1.1"
     models = ("spatial",)
     online = True
     summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
@@ -79,6 +79,8 @@ class ISAM2Smoother(Estimator):
         search = None
         next_check = bins.node_time[0] + self.check_every_s
         ei = 0
+        self._search = None
+        self._args = (rec, lat, sensor)
         while ei < len(eval_nodes) and eval_nodes[ei] <= first:
             self._report(out, F, isam, eval_nodes[ei])
             ei += 1
@@ -94,12 +96,17 @@ class ISAM2Smoother(Estimator):
             t_now = bins.node_time[k + 1]
             if not settled and (t_now >= next_check or k + 1 == bins.K):
                 next_check = t_now + self.check_every_s
-                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
+                search = search or self._coarse()
                 isam, settled = self._check(F, isam, search, k + 1)
             while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
                 self._report(out, F, isam, eval_nodes[ei])
                 ei += 1
         return out.build()
+
+    def _coarse(self) -> CoarseSearch:
+        if self._search is None:
+            self._search = CoarseSearch(*self._args, self.coarse_bin_s, self.starts)
+        return self._search
 
     def _check(self, F, isam, search, k_end):
         """Compare with a global multi-start on the data so far; rebuild when it disagrees."""
@@ -119,6 +126,11 @@ class ISAM2Smoother(Estimator):
         R0, Rk = isam.calculateEstimateRot3(R(0)), isam.calculateEstimateRot3(R(k))
         h0, s0 = heading_with_sigma(F.nav_attitude(0, R0), _cov(isam, R(0)))
         hk, sk = heading_with_sigma(F.nav_attitude(k, Rk), _cov(isam, R(k)))
+        if not (np.isfinite(s0) and s0 <= np.radians(5.0)):
+            s0p = honest_sigma(self._coarse(), F.bins.node_time[k], h0, s0)
+            if s0p > s0:
+                sk = sk * s0p / s0 if np.isfinite(s0) and s0 > 0 else s0p
+                s0 = s0p
         cb = _cov(isam, B)
         out.add(hk, sk, h0, s0, isam.calculateEstimateVector(B), np.sqrt(np.abs(np.diag(cb))))
 

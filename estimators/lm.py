@@ -19,7 +19,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from scenarios.earth import OMEGA_IE, heading_from_matrix
+from scenarios.earth import heading_from_matrix, heading_jacobian_body
 
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .marginals import marginal_covariances
@@ -45,6 +45,34 @@ def spatial_noise(sensor):
     return np.asarray(sensor.gyro.noise_density, dtype=float), np.asarray(sensor.accel.noise_density, dtype=float)
 
 
+def heading_factor(key: int, psi: float, sigma: float):
+    """Pins the heading of a Rot3 (C_nb) at psi (rad) with 1σ ``sigma`` (used only to profile)."""
+
+    def error(this, values, H):
+        C = values.atRot3(key).matrix()
+        if H is not None:
+            H[0] = heading_jacobian_body(C).reshape(1, 3)
+        return np.array([np.angle(np.exp(1j * (heading_from_matrix(C) - psi)))])
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, sigma), [key], error)
+
+
+PROFILE_ABOVE_DEG = 20.0  # a linearised heading 1σ above this is replaced by the profile posterior's
+
+
+UNIFORM_ABOVE_DEG = 60.0  # beyond this the posterior is close to uniform on the circle: report it as such
+UNIFORM_SIGMA = np.pi / np.sqrt(3.0)
+
+
+def honest_sigma(search: "CoarseSearch", t_end: float, psi0: float, s0: float) -> float:
+    """The larger of the Laplace σ and the profile-posterior σ when the heading is weakly observable;
+    the σ of a uniform heading (π/√3) once either exceeds 60°: the data do not tell heading."""
+    if np.isfinite(s0) and s0 <= np.radians(PROFILE_ABOVE_DEG):
+        return s0
+    s = max(s0 if np.isfinite(s0) else UNIFORM_SIGMA, search.profile_sigma(t_end, psi0))
+    return UNIFORM_SIGMA if s > np.radians(UNIFORM_ABOVE_DEG) else s
+
+
 class CoarseSearch:
     """Global heading search: multi-start LM on a coarse exact graph (bins of ``coarse_bin_s``).
 
@@ -54,11 +82,38 @@ class CoarseSearch:
 
     def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, starts=4, max_iterations=50):
         N, vrw = spatial_noise(sensor)
-        cb = min(coarse_bin_s, max(record.duration / 4.0, 0.01))
+        # bins short enough that the bias prior turns them by ≤ 0.01 rad: the bias correction of a
+        # preintegral is first order, and a consumer gyro's bias (~1°/s) would ruin a 10-s bin
+        sb = float(np.max(sensor.gyro.bias_sigma))
+        cb = min(coarse_bin_s, max(record.duration / 4.0, 0.01), max(0.01 / sb, 1.0) if sb > 0 else np.inf)
         self.bins = preintegrate(record, cb, gyro_noise_density=N, accel_noise_density=vrw)
         self.F = SpatialFactors(self.bins, latitude, sensor, "exact")
         self.starts = starts
         self.max_iterations = max_iterations
+
+    def profile_sigma(self, t_end: float, psi_map: float, n: int = 12) -> float:
+        """RMS deviation of the initial heading from ``psi_map`` under the profile posterior.
+
+        For a weakly observable heading the Gaussian (Laplace) σ is far too small: the posterior is
+        not Gaussian on the circle. Here heading is pinned on a grid of ``n`` values by a tight factor,
+        everything else optimised (coarse graph), and p(ψ) ∝ exp(−cost(ψ)).
+        """
+        F = self.F
+        k_end = max(node_at(self.bins.node_time, t_end), 1)
+        g = F.graph(k_end)
+        grid = psi_map + np.linspace(-np.pi, np.pi, n, endpoint=False)
+        costs = []
+        for psi in grid:
+            gp = gtsam.NonlinearFactorGraph(g)
+            gp.add(heading_factor(R(0), psi, 1e-3))
+            v0 = F.initial_values(F.level_attitude(psi), np.zeros(3), k_end)
+            res = gtsam.LevenbergMarquardtOptimizer(gp, v0, lm_params(20)).optimize()
+            costs.append(g.error(res))
+        c = np.asarray(costs)
+        p = np.exp(-(c - c.min()))
+        p /= p.sum()
+        d = np.angle(np.exp(1j * (grid - psi_map)))
+        return float(np.sqrt(np.sum(p * d**2)))
 
     def best(self, t_end: float):
         F = self.F
@@ -76,7 +131,7 @@ class CoarseSearch:
 
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.0"
+    version = "1.1"
     models = ("spatial", "planar")
     summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), multi-start"
 
@@ -125,15 +180,22 @@ class LevenbergMarquardt(Estimator):
                 if err < best_err:
                     best, best_err = res, err
             prev = (best, k_end)
-            s0 = self._report(out, F, g, best, k_end)
+            if search is None and not settled:
+                search = CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
+            s0 = self._report(out, F, g, best, k_end, search)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))
         return out.build()
 
     @staticmethod
-    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int) -> float:
+    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int, search=None) -> float:
         m = marginal_covariances(g, values, [R(0), R(k_end), B])
         c0, ck, cb = m[R(0)], m[R(k_end)], m[B]
         h0, s0 = heading_with_sigma(F.nav_attitude(0, values.atRot3(R(0))), c0)
         hk, sk = heading_with_sigma(F.nav_attitude(k_end, values.atRot3(R(k_end))), ck)
+        if search is not None:
+            s0p = honest_sigma(search, F.bins.node_time[k_end], h0, s0)
+            if s0p > s0:
+                sk = sk * s0p / s0 if np.isfinite(s0) and s0 > 0 else s0p
+                s0 = s0p
         out.add(hk, sk, h0, s0, values.atVector(B), np.sqrt(np.abs(np.diag(cb))))
         return s0
