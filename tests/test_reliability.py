@@ -52,7 +52,7 @@ def test_random_scenarios_never_raise_or_return_nan():
         rec, tr = generate(spec, i)
         for name in (ESTIMATORS[i % len(ESTIMATORS)], ESTIMATORS[(i + 3) % len(ESTIMATORS)]):
             try:
-                e = registry.make(name, bin_s=1.0).align(rec, tr.latitude, tr.sensor, [rec.time[-1] / 2, rec.time[-1]])
+                e = registry.make(name).align(rec, tr.latitude, tr.sensor, [rec.time[-1] / 2, rec.time[-1]])
             except Exception as ex:  # noqa: BLE001 - the point is to catch anything
                 bad.append((i, name, f"{type(ex).__name__}: {ex}"))
                 continue

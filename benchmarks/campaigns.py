@@ -1,0 +1,71 @@
+"""Campaign throughput and memory: executors side by side on the same campaign, in one run.
+
+    python benchmarks/campaigns.py [--runs 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def campaign(runs: int, estimator: str = "isam2", duration: float = 60.0) -> dict:
+    return {
+        "campaign": {"name": f"bench{runs}", "runs": runs // 2, "seed": 5, "eval_times_s": [duration]},
+        "scenario": {"duration_s": duration, "rate_hz": 100, "grade": "tactical"},
+        "grid": {"motion": ["carousel", "random-yaw"]},
+        "estimator": [{"name": estimator}],
+    }
+
+
+def throughput(runs: int):
+    from compare.campaign import Campaign
+    from compare.runner import run_campaign
+
+    out = {}
+    for ex in ("serial", "processes", "dask"):
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            run_campaign(Campaign.from_mapping(campaign(runs)), executor=ex, jobs=2, results=d)
+            out[ex] = time.perf_counter() - t0
+    return out
+
+
+PEAK = """
+import json, resource, sys, tempfile
+sys.path.insert(0, {root!r})
+from benchmarks.campaigns import campaign
+from compare.campaign import Campaign
+from compare.runner import run_campaign
+with tempfile.TemporaryDirectory() as d:
+    run_campaign(Campaign.from_mapping(campaign({runs}, "coarse", 20.0)), executor="serial", results=d)
+print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
+"""
+
+
+def peak_rss_kib(runs: int) -> int:
+    r = subprocess.run([sys.executable, "-c", PEAK.format(root=str(ROOT), runs=runs)], capture_output=True, text=True, check=True)
+    return int(r.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=200)
+    a = ap.parse_args(argv)
+    t = throughput(a.runs)
+    print(f"campaign of {a.runs} isam2 runs (60-s records): serial {t['serial']:.1f} s, 2 processes {t['processes']:.1f} s "
+          f"({t['serial']/t['processes']:.2f}x), Dask LocalCluster of 2 {t['dask']:.1f} s ({t['serial']/t['dask']:.2f}x)")
+    m100, m1000 = peak_rss_kib(100), peak_rss_kib(1000)
+    print(f"peak RSS of a serial campaign: 100 runs {m100/1024:.0f} MiB, 1000 runs {m1000/1024:.0f} MiB (ratio {m1000/m100:.2f})")
+
+
+if __name__ == "__main__":
+    main()
