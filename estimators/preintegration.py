@@ -70,11 +70,17 @@ def node_indices(n: int, rate_hz: float, bin_s: float) -> np.ndarray:
 
 
 def _skew(v):
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1), np.stack([-v[..., 1], v[..., 0], z], -1)],
-        axis=-2,
-    )
+    W = np.zeros(v.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2] = -v[..., 2], v[..., 1]
+    W[..., 1, 0], W[..., 1, 2] = v[..., 2], -v[..., 0]
+    W[..., 2, 0], W[..., 2, 1] = -v[..., 1], v[..., 0]
+    return W
+
+
+def _sum_products(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Σ_j A[:, j] @ B[:, j] for (K, m, 3, 3) stacks, as one batched matrix product."""
+    K, m = A.shape[:2]
+    return A.transpose(0, 2, 1, 3).reshape(K, 3, 3 * m) @ B.reshape(K, 3 * m, 3)
 
 
 def right_jacobian(theta: np.ndarray) -> np.ndarray:
@@ -152,12 +158,13 @@ def preintegrate(
     R_prev = np.concatenate([np.broadcast_to(np.eye(3), (K, 1, 3, 3)), R[:, :-1]], axis=1)
     R_mid = 0.5 * (R_prev + R)
     dtw = dts[..., None, None]
-    M = np.einsum("kjba->kab", R_mid * dtw)
+    Rdt = R_mid * dtw
+    M = Rdt.sum(axis=1).swapaxes(1, 2)
     # Jacobian wrt bias (gtsam's delRdelBiasOmega): −ΔRᵀ Σ_j R_j Jr(θ_j) dt_j, and R_j Jr(θ_j) = R_{j−1} Jl(θ_j)
     # = R_mid,j − R_{j−1}[θ_j]×²/12 + O(θ³): the midpoint sum Mᵀ plus that second-order term
     Wt = _skew(theta)
-    corr = np.einsum("kjab,kjbc->kac", R_prev * dtw, Wt @ Wt) / 12.0
-    J = -np.einsum("kba,kbc->kac", R_end, np.swapaxes(M, 1, 2) - corr)
+    corr = _sum_products(R_prev * dtw, Wt @ Wt) / 12.0
+    J = -np.swapaxes(R_end, 1, 2) @ (np.swapaxes(M, 1, 2) - corr)
     N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
     Aq = (R * np.sqrt(N2)[None, None, None, :] * np.sqrt(dts)[..., None, None]).transpose(0, 2, 1, 3).reshape(K, 3, 3 * m)
     S_Q = Aq @ np.swapaxes(Aq, 1, 2)  # Σ_j R_j diag(N²) R_jᵀ dt_j
@@ -170,8 +177,8 @@ def preintegrate(
     mean_f = (f0 * dts[..., None]).sum(1) / Dt[:, None]
     # ∂ mean_f / ∂ b_g: ΔR(τ; b̂+δb) f ≈ ΔR f − ΔR [f]× J(τ) δb with ΔR(τ) J(τ) ≈ −(∫_0^τ ΔR ds), so
     # G = (1/Δt) Σ_j [f0_j]× (∫_0^{τ_j} ΔR ds) dt_j
-    Mpart = np.cumsum(R_mid * dtw, axis=1) - 0.5 * R_mid * dtw  # ∫ up to the middle of sample j
-    G = np.einsum("kjab,kjbc->kac", _skew(f0) * dtw, Mpart) / Dt[:, None, None]
+    Mpart = np.cumsum(Rdt, axis=1) - 0.5 * Rdt  # ∫ up to the middle of sample j
+    G = _sum_products(_skew(f0) * dtw, Mpart) / Dt[:, None, None]
     g_mag = np.linalg.norm(mean_f, axis=1)
     up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
     # per-axis σ of one sample from first differences (insensitive to the slow turn of gravity in the
