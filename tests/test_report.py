@@ -1,0 +1,233 @@
+"""Reports: every report renders (test size, and quick size in the slow tests) into a temporary directory with
+a temporary results store; every figure and table exists and is non-empty; the HTML is self-contained;
+table numbers match the store; a second rendering with a warm store computes nothing."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare.cli import main
+from compare.report import ReportError, load_spec, render
+from compare.store import load
+
+ROOT = Path(__file__).resolve().parent.parent
+REPORTS = ["summary", "paper", "baking", "mixed"]
+
+
+def _store_state(results: Path) -> dict:
+    return {str(p.relative_to(results)): p.stat().st_mtime_ns for p in results.rglob("*") if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """Each report rendered twice at test size into its own tmp output, over one tmp results store."""
+    base = tmp_path_factory.mktemp("reports")
+    results = base / "results"
+    out = {}
+    for name in REPORTS:
+        r1 = render(name, size="test", executor="serial", results=results, out=base / name)
+        state = _store_state(results)
+        out[name] = {"first": r1, "state_after_first": state}
+    for name in REPORTS:  # second pass, after all reports: the store is warm
+        before = _store_state(results)
+        r2 = render(name, size="test", executor="serial", results=results, out=base / name)
+        out[name]["second"] = r2
+        out[name]["state_before_second"] = before
+        out[name]["state_after_second"] = _store_state(results)
+    out["_results"] = results
+    return out
+
+
+@pytest.mark.parametrize("name", REPORTS)
+def test_every_figure_and_table_exists(rendered, name):
+    r = rendered[name]["second"]
+    man = json.loads((r.out / "manifest.json").read_text())
+    assert man["figures"], "a report draws at least one figure"
+    assert man["tables"], "a report writes at least one table"
+    md = (r.out / "index.md").read_text()
+    for f in man["files"]:
+        p = r.out / f
+        assert p.is_file() and p.stat().st_size > 0, f
+    for f in man["figures"]:
+        assert (r.out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({f})" in md, f"index.md shows {f}"
+    for f in man["tables"]:
+        df = pd.read_csv(r.out / f)
+        assert len(df) > 0 and len(df.columns) > 1, f
+        assert f"({f})" in md
+
+
+@pytest.mark.parametrize("name", REPORTS)
+def test_header_states_versions_runs_machine_wall_time(rendered, name):
+    md = (rendered[name]["second"].out / "index.md").read_text()
+    head = md.split("\n## ")[0]
+    assert "Estimator versions:" in head and re.search(r"\b(lm|ekf|coarse) \d", head)
+    assert "Runs per point:" in head and re.search(r"\*\*\d+\*\*", head)
+    assert "cores" in head and "Wall time" in head
+
+
+@pytest.mark.parametrize("name", REPORTS)
+def test_html_is_self_contained(rendered, name):
+    r = rendered[name]["second"]
+    h = r.html.read_text()
+    srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)""", h)
+    man = json.loads((r.out / "manifest.json").read_text())
+    assert len(srcs) == len(man["figures"])
+    assert all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert not re.search(r"""\bhref\s*=""", h), "no links out of the file"
+    assert "<link" not in h and "<script" not in h and "@import" not in h and "url(" not in h
+
+
+@pytest.mark.parametrize("name", REPORTS)
+def test_second_render_with_warm_store_computes_nothing(rendered, name):
+    d = rendered[name]
+    assert sum(c.computed for c in d["first"].campaigns) > 0
+    assert all(c.computed == 0 for c in d["second"].campaigns)
+    assert all(c.stored == c.planned for c in d["second"].campaigns)
+    assert d["state_after_second"] == d["state_before_second"], "the store is untouched (same files, same mtimes)"
+    man = json.loads((d["second"].out / "manifest.json").read_text())
+    assert all(c["computed"] == 0 for c in man["campaigns"].values())
+
+
+def test_summary_table_matches_the_store(rendered):
+    r = rendered["summary"]["second"]
+    results = rendered["_results"]
+    det = pd.read_csv(r.out / "detail.csv")
+    summ = pd.read_csv(r.out / "summary.csv")
+    df = load(results, "summary-carousel-test")
+    t = df["t_s"].max()
+    g = df[(df["estimator"] == "lm") & (df["t_s"] == t)]
+    rms = math.sqrt(float(np.mean(g["initial_heading_err_deg"] ** 2)))
+    crlb = float(np.mean(g["crlb_initial_heading_deg"]))
+    row = det[(det["scenario"] == "carousel") & (det["estimator"] == "lm")].iloc[0]
+    assert row["rms_initial_deg"] == pytest.approx(rms, rel=1e-9)
+    assert row["crlb_initial_deg"] == pytest.approx(crlb, rel=1e-9)
+    srow = summ[summ["estimator"] == "lm"].iloc[0]
+    assert srow["efficiency_carousel"] == pytest.approx(crlb / rms, rel=1e-9)
+    # failure rate pooled over the three scenarios at their last evaluation time
+    fails = []
+    for cid in ("carousel", "random", "static"):
+        d = load(results, f"summary-{cid}-test")
+        fails.append(d[(d["estimator"] == "ekf") & (d["t_s"] == d["t_s"].max())]["failed"].to_numpy(bool))
+    assert summ[summ["estimator"] == "ekf"].iloc[0]["failure_rate"] == pytest.approx(float(np.mean(np.concatenate(fails))))
+
+
+def test_paper_table_matches_the_store(rendered):
+    r = rendered["paper"]["second"]
+    f6 = pd.read_csv(r.out / "fig6.csv")
+    df = load(rendered["_results"], "paper-planar-test")
+    g = df[(df["estimator"] == "planar-1s-exact") & np.isclose(df["gyro_sigma_deg_h"], 3.0) & (df["t_s"] == df["t_s"].max())]
+    row = f6[(f6["estimator"] == "planar-1s-exact") & np.isclose(f6["gyro_sigma_deg_h"], 3.0)].iloc[0]
+    assert row["rms_initial_deg"] == pytest.approx(math.sqrt(float(np.mean(g["initial_heading_err_deg"] ** 2))), rel=1e-9)
+    assert row["bias_remaining_pct"] == pytest.approx(float(np.nanmean(g["bias_remaining_pct"])), rel=1e-9)
+
+
+def test_baking_and_mixed_tables_match_the_store(rendered):
+    res = rendered["_results"]
+    a = pd.read_csv(rendered["baking"]["second"].out / "aiding.csv")
+    df = load(res, "baking-aiding-test")
+    g = df[(df["estimator"] == "ekf e=180") & (df["t_s"] == 30.0)]
+    row = a[(a["estimator"] == "ekf e=180") & (a["t_s"] == 30.0)].iloc[0]
+    assert row["converged_initial_frac"] == pytest.approx(float(np.mean(g["converged_initial"])))
+    assert row["nees_initial_mean"] == pytest.approx(float(np.nanmean(g["nees_initial"])), rel=1e-9, nan_ok=True)
+    m = pd.read_csv(rendered["mixed"]["second"].out / "mixed.csv")
+    df = load(res, "mixed-test")
+    g = df[(df["estimator"] == "lm") & (df["grade"] == "nav-tilt") & (df["tilt_deg"] == 10.0) & (df["t_s"] == df["t_s"].max())]
+    row = m[(m["estimator"] == "lm") & (m["grade"] == "nav-tilt") & (m["tilt_deg"] == 10.0)].iloc[0]
+    assert row["rms_bias_z_deg_h"] == pytest.approx(math.sqrt(float(np.mean(g["bias_err_deg_h_z"] ** 2))), rel=1e-9)
+
+
+def test_text_under_figures_carries_numbers_from_the_data(rendered):
+    r = rendered["summary"]["second"]
+    det = pd.read_csv(r.out / "detail.csv")
+    md = (r.out / "index.md").read_text()
+    from compare.report import fmt
+
+    lm = det[(det["scenario"] == "static") & (det["estimator"] == "coarse")].iloc[0]
+    assert f"Coarse (analytic static) alignment: {fmt(lm['rms_initial_deg'])}°" in md
+    man = json.loads((rendered["mixed"]["second"].out / "manifest.json").read_text())
+    assert "information_per_axis.png" in man["figures"]
+
+
+def test_information_shares_sum_to_one():
+    from compare.reports_lib.mixed import information_shares
+    from scenarios import ScenarioSpec, generate
+
+    _, tr = generate(ScenarioSpec.from_mapping({"motion": "carousel", "duration_s": 60, "grade": "nav-heading", "tilt_deg": 5}), 3)
+    d = information_shares(tr, [30.0, 60.0])
+    assert np.allclose(d["share_initial_sum"], 1.0, atol=0.03)
+    assert (d[["share_initial_x", "share_initial_y"]].sum(axis=1) > 0.5).all(), "industrial x/y gyros dominate nav-heading's heading variance"
+
+
+def test_spec_errors_name_the_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[report]\nkind = "summary"\nfoo = 1\n[campaigns.a]\ncampaign = { runs = 1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n')
+    with pytest.raises(ReportError, match=r"report\.foo"):
+        load_spec(bad)
+    bad.write_text('[report]\nkind = "summary"\n[campaigns.a]\ncampaign = { runs = 1 }\nscenario = { duration_s = -1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n')
+    with pytest.raises(ReportError, match="duration_s"):
+        load_spec(bad)
+    bad.write_text('[report]\nkind = "summary"\n[campaigns.a]\ncampaign = { runs = 1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n[campaigns.a.quick]\nestimators = ["nope"]\n')
+    with pytest.raises(ReportError, match="nope"):
+        load_spec(bad)
+
+
+def test_cli_unknown_report_is_one_line(capsys):
+    assert main(["report", "no-such-report"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no-such-report" in err
+
+
+TINY = """
+[report]
+kind = "summary"
+title = "tiny"
+[options]
+order = ["carousel", "random", "static"]
+[[estimator]]
+name = "coarse"
+[[estimator]]
+name = "ekf"
+initial_heading_error_deg = 5
+[campaigns.carousel]
+campaign = { name = "tiny-carousel", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "carousel", duration_s = 20, rate_hz = 50 }
+[campaigns.random]
+campaign = { name = "tiny-random", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "random-yaw", duration_s = 20, rate_hz = 50 }
+[campaigns.static]
+campaign = { name = "tiny-static", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "static", duration_s = 20, rate_hz = 50, grade = "navigation" }
+"""
+
+
+def test_cli_report_quick_from_a_spec_path(tmp_path, capsys):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    out = tmp_path / "out"
+    args = ["report", str(spec), "--quick", "--executor", "serial", "--results", str(tmp_path / "res"), "--out", str(out)]
+    assert main(args) == 0
+    assert "2 figure(s)" in capsys.readouterr().out
+    assert (out / "index.html").is_file() and (out / "accuracy_vs_time.png").stat().st_size > 0
+    assert {p.name for p in (tmp_path / "res").iterdir()} == {"tiny-carousel-quick", "tiny-random-quick", "tiny-static-quick"}
+    assert main(args) == 0
+    assert "0 run(s) computed" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REPORTS)
+def test_quick_render(tmp_path, name):
+    """The --quick size of each report, with the default process executor (≤ 2 min each on an idle 2-core machine)."""
+    r = render(name, size="quick", executor="processes", results=tmp_path / "results", out=tmp_path / "out")
+    man = json.loads((r.out / "manifest.json").read_text())
+    assert man["figures"] and all((r.out / f).stat().st_size > 0 for f in man["files"])
+    assert r.wall_s < 600
+    r2 = render(name, size="quick", executor="processes", results=tmp_path / "results", out=tmp_path / "out")
+    assert all(c.computed == 0 for c in r2.campaigns)
