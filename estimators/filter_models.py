@@ -47,7 +47,7 @@ import math
 import numpy as np
 
 from scenarios.earth import OMEGA_IE, earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
-from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix, skew
 
 from .base import Problem
 from .preintegration import Bins, preintegrate
@@ -62,15 +62,6 @@ KARCHER_SPREAD = 0.2  # rad
 
 
 # --- SO(3) helpers (single and batched) -------------------------------------------------------------
-def skew(v):
-    v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1), np.stack([-v[..., 1], v[..., 0], z], -1)],
-        axis=-2,
-    )
-
-
 def so3_exp(w):
     """Exp of rotation vectors (..., 3) → (..., 3, 3), Rodrigues with series near zero."""
     w = np.asarray(w, dtype=float)
@@ -139,6 +130,7 @@ def exp1(w):
 
 
 def skew1(v):
+    """[v]× of one 3-vector (a fast scalar form for the per-bin loops)."""
     x, y, z = float(v[0]), float(v[1]), float(v[2])
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenarios.record import ImuRecord
-from scenarios.rotations import quat_from_rotvec, quat_mul, quat_to_matrix
+from scenarios.rotations import quat_from_rotvec, quat_mul, quat_to_matrix, skew
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
@@ -69,14 +69,6 @@ def node_indices(n: int, rate_hz: float, bin_s: float) -> np.ndarray:
     return nodes
 
 
-def _skew(v):
-    W = np.zeros(v.shape[:-1] + (3, 3))
-    W[..., 0, 1], W[..., 0, 2] = -v[..., 2], v[..., 1]
-    W[..., 1, 0], W[..., 1, 2] = v[..., 2], -v[..., 0]
-    W[..., 2, 0], W[..., 2, 1] = -v[..., 1], v[..., 0]
-    return W
-
-
 def _sum_products(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Σ_j A[:, j] @ B[:, j] for (K, m, 3, 3) stacks, as one batched matrix product."""
     K, m = A.shape[:2]
@@ -91,7 +83,7 @@ def right_jacobian(theta: np.ndarray) -> np.ndarray:
     ths = np.where(small, 1.0, th)
     a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
     b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
-    W = _skew(theta)
+    W = skew(theta)
     return np.eye(3) - a[..., None, None] * W + b[..., None, None] * (W @ W)
 
 
@@ -162,7 +154,7 @@ def preintegrate(
     M = Rdt.sum(axis=1).swapaxes(1, 2)
     # Jacobian wrt bias (gtsam's delRdelBiasOmega): −ΔRᵀ Σ_j R_j Jr(θ_j) dt_j, and R_j Jr(θ_j) = R_{j−1} Jl(θ_j)
     # = R_mid,j − R_{j−1}[θ_j]×²/12 + O(θ³): the midpoint sum Mᵀ plus that second-order term
-    Wt = _skew(theta)
+    Wt = skew(theta)
     corr = _sum_products(R_prev * dtw, Wt @ Wt) / 12.0
     J = -np.swapaxes(R_end, 1, 2) @ (np.swapaxes(M, 1, 2) - corr)
     N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
@@ -178,7 +170,7 @@ def preintegrate(
     # ∂ mean_f / ∂ b_g: ΔR(τ; b̂+δb) f ≈ ΔR f − ΔR [f]× J(τ) δb with ΔR(τ) J(τ) ≈ −(∫_0^τ ΔR ds), so
     # G = (1/Δt) Σ_j [f0_j]× (∫_0^{τ_j} ΔR ds) dt_j
     Mpart = np.cumsum(Rdt, axis=1) - 0.5 * Rdt  # ∫ up to the middle of sample j
-    G = _sum_products(_skew(f0) * dtw, Mpart) / Dt[:, None, None]
+    G = _sum_products(skew(f0) * dtw, Mpart) / Dt[:, None, None]
     g_mag = np.linalg.norm(mean_f, axis=1)
     up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
     # per-axis σ of one sample from first differences (insensitive to the slow turn of gravity in the

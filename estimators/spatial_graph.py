@@ -32,7 +32,7 @@ import gtsam
 import numpy as np
 
 from scenarios.earth import earth_rate_ned, level_from_specific_force
-from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix, skew
 from scenarios.sensors import SensorModel
 
 from .preintegration import Bins
@@ -46,10 +46,6 @@ def R(k: int) -> int:
 
 B = gtsam.symbol("b", 0)
 A = gtsam.symbol("a", 0)
-
-
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _across(f: np.ndarray) -> np.ndarray:
@@ -90,7 +86,7 @@ def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray,
         if H is not None:
             Jri = _jr_inv(e)
             EtJ = E.matrix().T @ _jr(phi)
-            H[0] = Jri @ (-X.matrix().T + EtJ @ _skew(a))
+            H[0] = Jri @ (-X.matrix().T + EtJ @ skew(a))
             H[1] = Jri
             H[2] = -Jri @ EtJ @ _jr_inv(theta) @ J
         return e
@@ -117,7 +113,7 @@ def level_factor(key_r, key_a, key_b, f_meas, mean_rot, dfdb, b_hat, up_ref, sig
         ba = values.atVector(key_a)
         db = values.atVector(key_b) - b_hat
         if H is not None:
-            H[0] = g * (P @ _skew(p))
+            H[0] = g * (P @ skew(p))
             H[1] = PM
             H[2] = -PG
         return P @ (g * p - f_meas) + PM @ ba - PG @ db

@@ -32,7 +32,7 @@ from scipy.sparse.linalg import splu
 
 from .earth import OMEGA_IE, earth_rate_ned, heading_jacobian_body, normal_gravity
 from .record import Truth
-from .rotations import quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_to_matrix
+from .rotations import quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_to_matrix, skew
 from .sensors import SensorModel
 
 UNOBSERVABLE_SIGMA = np.pi / np.sqrt(3.0)  # σ of a heading uniform on the circle
@@ -51,15 +51,6 @@ class HeadingBound:
     times: np.ndarray
     initial: np.ndarray
     current: np.ndarray
-
-
-def _skew(v):
-    v = np.asarray(v)
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1), np.stack([-v[..., 1], v[..., 0], z], -1)],
-        axis=-2,
-    )
 
 
 def _inverse_or_inf(sigma2):
@@ -234,7 +225,7 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     t_mid = 0.5 * (t[nodes[:-1]] + t[nodes[1:]]) - t[0]
     u = -quat_to_matrix(quat_from_rotvec(np.outer(t_mid, w_ie)))[:, :, 2]
     Rk = R[nodes[:-1]]
-    Hphi = np.einsum("kji,kjl->kil", Rk, _skew(u))  # R_kᵀ [u]×
+    Hphi = np.einsum("kji,kjl->kil", Rk, skew(u))  # R_kᵀ [u]×
     zb = np.einsum("kji,kj->ki", Rk, u)
     # the bias is body-fixed at each sample: in node-k axes the bin sees mean(R_kᵀ R_s)·b_a
     Rbar = np.zeros((K, 3, 3))

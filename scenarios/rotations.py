@@ -9,6 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def skew(v) -> np.ndarray:
+    """[v]× for vectors (..., 3): the matrix with [v]×·w = v × w."""
+    v = np.asarray(v, dtype=float)
+    W = np.zeros(v.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2] = -v[..., 2], v[..., 1]
+    W[..., 1, 0], W[..., 1, 2] = v[..., 2], -v[..., 0]
+    W[..., 2, 0], W[..., 2, 1] = -v[..., 1], v[..., 0]
+    return W
+
+
 def quat_from_euler_zyx(roll, pitch, yaw) -> np.ndarray:
     """q(C_nb) for ZYX Euler angles (yaw about z, then pitch about y, then roll about x)."""
     cr, sr = np.cos(0.5 * np.asarray(roll)), np.sin(0.5 * np.asarray(roll))
