@@ -226,8 +226,15 @@ def _fig6(R, s, models):
             g = g.sort_values("gyro_sigma_deg_h")
             low = g.iloc[0]
             exb = ex[np.isclose(ex["bin_s"], b)].sort_values("gyro_sigma_deg_h")
-            exact_low = exb["rms_initial_deg"].iloc[0] if len(exb) else np.nan
-            crlb_low = ex.sort_values("gyro_sigma_deg_h")["crlb_initial_deg"].iloc[0] if len(ex) else np.nan
+            at = ex[np.isclose(ex["gyro_sigma_deg_h"], low["gyro_sigma_deg_h"])]
+            same = at[np.isclose(at["bin_s"], b)]
+            ref = same if len(same) else at  # no exact run at this bin and noise: the best exact bin at the same noise
+            if len(ref):
+                k = ref["rms_initial_deg"].idxmin()
+                exact_low, exact_bin = float(ref.loc[k, "rms_initial_deg"]), float(ref.loc[k, "bin_s"])
+            else:
+                exact_low, exact_bin = np.nan, np.nan
+            crlb_low = float(at["crlb_initial_deg"].mean()) if len(at) else float(low["crlb_initial_deg"])
             if ratio(low["rms_initial_deg"], crlb_low) > 2:
                 ax[0, j].annotate(f"integration limit, {fmt(b)} s", (low["gyro_sigma_deg_h"], low["rms_initial_deg"]), xytext=(4, 4), textcoords="offset points", fontsize=7, color=BIN_COLORS.get(float(b), "k"))
             limits.append(
@@ -237,6 +244,7 @@ def _fig6(R, s, models):
                     "sigma_deg_h": float(low["gyro_sigma_deg_h"]),
                     "rms_zeroth_deg": float(low["rms_initial_deg"]),
                     "rms_exact_deg": float(exact_low),
+                    "exact_bin_s": exact_bin,
                     "crlb_deg": float(crlb_low),
                     "zeroth_over_exact": ratio(low["rms_initial_deg"], exact_low),
                     "zeroth_over_crlb": ratio(low["rms_initial_deg"], crlb_low),
@@ -271,7 +279,7 @@ def _fig6(R, s, models):
         if len(l):
             txt += (
                 "Zeroth order levels off at the integration limit at low noise: "
-                + ", ".join(f"{fmt(r.rms_zeroth_deg)}° at {fmt(r.bin_s)} s (slope {fmt(r.zeroth_slope_lowest3)}, {fmt(r.zeroth_over_exact)}× the exact result)" for r in l.itertuples())
+                + ", ".join(f"{fmt(r.rms_zeroth_deg)}° at {fmt(r.bin_s)} s (slope {fmt(r.zeroth_slope_lowest3)}, {fmt(r.zeroth_over_exact)}× the exact result" + ("" if r.exact_bin_s == r.bin_s else f" of the {fmt(r.exact_bin_s)}-s bins") + f", {fmt(r.zeroth_over_crlb)}× the bound)" for r in l.itertuples())
                 + f" at σ = {fmt(l['sigma_deg_h'].min())}°/h. "
             )
     if len(lim):
