@@ -250,6 +250,9 @@ class Campaign:
     def from_mapping(cls, data: dict, where: str = "campaign", default_name: str | None = None) -> "Campaign":
         if not isinstance(data, dict):
             raise CampaignError(f"{where}: expected a table, got {type(data).__name__}")
+        if "report" in data and "campaigns" in data:
+            name = default_name or "NAME"
+            raise CampaignError(f"{where}: a report spec, not a campaign: render it with 'northbench report {name}'")
         for k in data:
             if k not in _TOP_KEYS:
                 raise CampaignError(f"{where}: {k}: unknown table (known: {', '.join(_TOP_KEYS)})")
