@@ -19,6 +19,8 @@ from estimators import registry
 from scenarios import ScenarioSpec, generate
 from scenarios.sensors import GRADE_TABLE, MIXES
 
+from .test_harness import TINY  # the harness tests' tiny campaign (a `runs` placeholder)
+
 ROOT = Path(__file__).resolve().parent.parent
 ESTIMATORS = [n for n in ("coarse", "lm", "isam2", "ekf", "ukf", "ekf-rts") if n in registry.names()]
 N_SCENARIOS = 1000
@@ -87,24 +89,6 @@ def test_weakly_observable_sigma_covers_the_error(case, name):
     assert np.mean(nees) <= 3.0, f"{name} on {case}: mean NEES {np.mean(nees):.2f} (σ too small for the error)"
 
 
-TINY = """
-[campaign]
-name = "tiny"
-runs = 6
-seed = 3
-eval_times_s = [10, 20]
-[scenario]
-duration_s = 20
-rate_hz = 50
-grade = "tactical"
-[grid]
-motion = ["carousel", "static"]
-[[estimator]]
-name = "coarse"
-[[estimator]]
-name = "isam2"
-params = { bin_s = 2.0 }
-"""
 
 
 def _strip(df):
@@ -122,7 +106,7 @@ def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
     from compare.runner import run_campaign
 
     p = tmp_path / "tiny.toml"
-    p.write_text(TINY)
+    p.write_text(TINY.format(runs=6))
     ref = run_campaign(Campaign.from_toml(p), executor="serial", results=tmp_path / "ref")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
         out = tmp_path / "dask"
@@ -145,7 +129,7 @@ def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
 
 def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     p = tmp_path / "tiny.toml"
-    p.write_text(TINY.replace("runs = 6", "runs = 30"))
+    p.write_text(TINY.format(runs=30))
     out = tmp_path / "res"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "run", str(p), "--executor", "serial", "--results", str(out)],
