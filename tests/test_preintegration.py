@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from estimators.preintegration import MAX_BIN_S, MIN_BIN_S, earth_rate_compensation, preintegrate
 from scenarios import ScenarioSpec, generate
+from .test_scenarios import prefix_product  # the scipy reference scan shared with the scenario tests
 
 OMEGA = 7.292115e-5
 DEG = math.pi / 180.0
@@ -123,15 +124,6 @@ def test_bias_jacobian_by_finite_difference(tilted_random_yaw):
         assert rot_angle(pred, b1.dR[k]) <= 1e-3 * lin + 1e-14
 
 
-def _prefix(rots: Rotation) -> Rotation:
-    p = rots
-    d = 1
-    while d < len(p):
-        p = Rotation.concatenate([p[:d], p[:-d] * p[d:]])
-        d *= 2
-    return p
-
-
 @pytest.mark.parametrize("bin_s", [1.0, 7.3, 60.0])
 def test_M_is_the_integral_of_dR_transposed(tilted_random_yaw, bin_s):
     rec, _ = tilted_random_yaw
@@ -144,7 +136,7 @@ def test_M_is_the_integral_of_dR_transposed(tilted_random_yaw, bin_s):
         s = np.arange(bins.node_index[k] + 1, bins.node_index[k + 1] + 1)
         dt = t[s] - t[s - 1]
         steps = Rotation.from_rotvec(w[s] * dt[:, None])
-        R_after = _prefix(steps)  # ΔR at the end of each sample
+        R_after = prefix_product(steps)  # ΔR at the end of each sample
         R_before = Rotation.concatenate([Rotation.identity(), R_after[:-1]]).as_matrix()
         # ΔR(τ) = R_before·Exp(ω u) inside a sample, so ΔR(τ)ᵀ = Exp(−ω u)·R_beforeᵀ
         inner = sum(wi * Rotation.from_rotvec(-w[s] * (xi * dt)[:, None]).as_matrix() for xi, wi in zip(x, wt))
