@@ -678,7 +678,7 @@ class PlanarModel:
         sb = np.maximum(np.asarray(s.gyro.bias_sigma, dtype=float), MIN_GYRO_BIAS_SIGMA)
         self.sbx, self.sbz = sb[0], sb[2]
         self.walk = np.asarray(s.gyro.bias_walk_psd(), dtype=float)[[0, 2]]
-        self.bins = b = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v)
+        self.bins = b = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v, planar=True)
         self.K = b.K
         self.psi0, self.sigma0 = psi0, sigma0
         self.q = float(process_noise_scale)

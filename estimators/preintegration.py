@@ -12,11 +12,13 @@ Per bin k (nodes at sample indices n_k; bin k holds samples n_k+1 .. n_{k+1}, se
            bias (the partial rotations depend on it: ≈ b·Δt/2, which matters on long bins), and its 1σ
            ``up_sigma`` (rad): the larger of the noise-model value VRW/(g√Δt) and the sample scatter
            (from first differences, so vibration counts and the Earth's turn does not);
-- planar summaries for a single horizontal gyro (x) and a yaw gyro (z): ``dpsi`` = ∫ω_z, ``Z`` = ∫ω_x,
+- planar summaries (with ``planar=True``) for a single horizontal gyro (x) and a yaw gyro (z): ``dpsi`` = ∫ω_z, ``Z`` = ∫ω_x,
   ``C`` = ∫cos Δψ(τ)dτ and ``S`` = ∫sin Δψ(τ)dτ with Δψ the yaw turned since the bin start.
 
-Vectorised numpy: a parallel prefix product (Hillis–Steele scan) of per-sample quaternions inside
-the bins; no Python loop per sample. Matches gtsam.PreintegratedAhrsMeasurements fed the same samples.
+Vectorised numpy, no Python loop per sample: exact prefix products of per-sample quaternions in
+chunks of ≈ √m samples (a loop over the position in the chunk, vectorised over all chunks), then over
+the chunks of a bin; sums are taken in each chunk's start frame and rotated once per chunk. Matches
+gtsam.PreintegratedAhrsMeasurements fed the same samples (ΔR and covariance to 1e-9).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenarios.record import ImuRecord
-from scenarios.rotations import quat_from_rotvec, quat_mul, quat_to_matrix, skew
+from scenarios.rotations import skew
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
@@ -47,10 +49,10 @@ class Bins:
     dfdb: np.ndarray  # (K, 3, 3) ∂(mean specific force in the bin-start frame)/∂(gyro bias), m/s² per rad/s
     up_sigma: np.ndarray  # (K,) rad
     t_mid: np.ndarray  # (K,)
-    dpsi: np.ndarray  # (K,) ∫ω_z dt
-    Z: np.ndarray  # (K,) ∫ω_x dt
-    C: np.ndarray  # (K,) ∫cos Δψ dτ
-    S: np.ndarray  # (K,) ∫sin Δψ dτ
+    dpsi: np.ndarray | None  # (K,) ∫ω_z dt (planar=True only)
+    Z: np.ndarray | None  # (K,) ∫ω_x dt
+    C: np.ndarray | None  # (K,) ∫cos Δψ dτ
+    S: np.ndarray | None  # (K,) ∫sin Δψ dτ
     bias_hat: np.ndarray  # (3,)
     gyro_axes: tuple
     specific_force: np.ndarray  # (K,) mean |f| over the bin, m/s²
@@ -69,43 +71,158 @@ def node_indices(n: int, rate_hz: float, bin_s: float) -> np.ndarray:
     return nodes
 
 
-def _sum_products(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Σ_j A[:, j] @ B[:, j] for (K, m, 3, 3) stacks, as one batched matrix product."""
-    K, m = A.shape[:2]
-    return A.transpose(0, 2, 1, 3).reshape(K, 3, 3 * m) @ B.reshape(K, 3 * m, 3)
+# monomials of a unit quaternion q = (x, y, z, w): v = [ww, xx, yy, zz, wx, wy, wz, xy, xz, yz], and the
+# constant tensor with C(q)_il = Σ_c ROT[i, l, c]·v_c (homogeneous form, exact for unit q)
+ROT = np.zeros((3, 3, 10))
+ROT[0, 0, :4], ROT[1, 1, :4], ROT[2, 2, :4] = (1, 1, -1, -1), (1, -1, 1, -1), (1, -1, -1, 1)
+for (i, l), terms in {
+    (0, 1): ((7, 2), (6, -2)), (0, 2): ((8, 2), (5, 2)), (1, 0): ((7, 2), (6, 2)),
+    (1, 2): ((9, 2), (4, -2)), (2, 0): ((8, 2), (5, -2)), (2, 1): ((9, 2), (4, 2)),
+}.items():
+    for c, s in terms:
+        ROT[i, l, c] = s
 
 
-def right_jacobian(theta: np.ndarray) -> np.ndarray:
-    """Right Jacobian of SO(3) Exp at rotation vectors theta (..., 3)."""
-    th2 = np.einsum("...i,...i->...", theta, theta)
-    th = np.sqrt(th2)
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
-    W = skew(theta)
-    return np.eye(3) - a[..., None, None] * W + b[..., None, None] * (W @ W)
+def _exp_quat(th: np.ndarray) -> np.ndarray:
+    """Exp of rotation vectors th (3, ...) as quaternions (4, ...) [x, y, z, w]; a Taylor series of
+    cos(θ/2), sin(θ/2)/θ (exact to 1e-19 below 0.1 rad, i.e. rates below 10 rad/s at 100 Hz)."""
+    x = th[0] * th[0]
+    x += th[1] * th[1]
+    x += th[2] * th[2]
+    q = np.empty((4,) + x.shape)
+    if x.size and float(x.max()) < 0.01:
+        c = x * (1 / 10321920)
+        c -= 1 / 46080
+        c *= x
+        c += 1 / 384
+        c *= x
+        c -= 1 / 8
+        c *= x
+        c += 1.0
+        s = x * (1 / 185794560)
+        s -= 1 / 645120
+        s *= x
+        s += 1 / 3840
+        s *= x
+        s -= 1 / 48
+        s *= x
+        s += 0.5
+    else:
+        a = np.sqrt(x)
+        small = a < 1e-4
+        c = np.cos(0.5 * a)
+        s = np.where(small, 0.5 - x / 48.0, np.sin(0.5 * a) / np.where(small, 1.0, a))
+    np.multiply(th, s, out=q[:3])
+    q[3] = c
+    return q
 
 
-def _prefix_products(q: np.ndarray) -> np.ndarray:
-    """Inclusive prefix products along axis 1 of (K, m, 4): P_j = q_1 ⊗ … ⊗ q_j.
+def _qmul(p, q, out=None) -> np.ndarray:
+    """Hamilton product of component-first quaternion arrays (4, ...)."""
+    px, py, pz, pw = p
+    qx, qy, qz, qw = q
+    if out is None:
+        out = np.empty((4,) + np.broadcast_shapes(px.shape, qx.shape))
+    out[0] = pw * qx + px * qw + py * qz - pz * qy
+    out[1] = pw * qy - px * qz + py * qw + pz * qx
+    out[2] = pw * qz + px * qy - py * qx + pz * qw
+    out[3] = pw * qw - px * qx - py * qy - pz * qz
+    return out
 
-    A loop over the position inside the bin, vectorised across bins, when bins are short
-    (m ≤ K); otherwise a Hillis–Steele scan (log₂ m vectorised levels).
-    """
-    K, m = q.shape[:2]
-    if m <= max(K, 16):
-        P = np.empty_like(q)
-        P[:, 0] = q[:, 0]
-        for j in range(1, m):
-            P[:, j] = quat_mul(P[:, j - 1], q[:, j])
-        return P
-    P = q.copy()
-    d = 1
-    while d < m:
-        P[:, d:] = quat_mul(P[:, :-d], P[:, d:])
-        d *= 2
-    return P
+
+_PAIRS = ((3, 3), (0, 0), (1, 1), (2, 2), (3, 0), (3, 1), (3, 2), (0, 1), (0, 2), (1, 2))
+
+
+def _monomials(q) -> np.ndarray:
+    """[ww, xx, yy, zz, wx, wy, wz, xy, xz, yz] of component-first quaternions (4, ...) → (10, ...)."""
+    v = np.empty((10,) + q.shape[1:])
+    for i, (a, b) in enumerate(_PAIRS):
+        np.multiply(q[a], q[b], out=v[i])
+    return v
+
+
+def _matrices(q) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of component-first quaternions (4, ...)."""
+    return np.moveaxis(np.tensordot(ROT, _monomials(q), axes=(2, 0)), (0, 1), (-2, -1))
+
+
+def _cross(a, b, out=None):
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape)) if out is None else out
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
+
+
+def _rotate(q, v):
+    """C(q)·v for component-first q (4, ...) and v (3, ...): v + 2w(u×v) + 2u×(u×v)."""
+    u = q[:3]
+    t = _cross(u, v)
+    t *= 2.0
+    out = _cross(u, t)
+    out += v
+    out += q[3] * t
+    return out
+
+
+def _wsum(x, w):
+    """Σ_j x[:, j]·w[j] over the in-chunk position j: x (r, c, K, nc), w (c, K, nc) → (r, K, nc)."""
+    acc = x[:, 0] * w[0]
+    for j in range(1, w.shape[0]):
+        acc += x[:, j] * w[j]
+    return acc
+
+
+def _grid(x: np.ndarray, K: int, m: int, c: int, nc: int) -> np.ndarray:
+    """Samples 1..n−1 of x (n, r) on the chunked bin grid (r, c, K, nc); bin k holds samples
+    k·m+1 .. k·m+m (the last bin fewer), zero-padded."""
+    r = x.shape[1]
+    g = np.zeros((K, c * nc, r))
+    if c * nc == m:
+        g.reshape(K * m, r)[: x.shape[0] - 1] = x[1:]
+    else:
+        full = np.zeros((K * m, r))
+        full[: x.shape[0] - 1] = x[1:]
+        g[:, :m] = full.reshape(K, m, r)
+    return np.ascontiguousarray(g.reshape(K, nc, c, r).transpose(3, 2, 0, 1))
+
+
+def _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc):
+    """Mean specific force of each bin in its bin-start frame: unit ``up``, its gyro-bias sensitivity
+    ``dfdb`` (m/s² per rad/s), ``up_sigma`` (rad) and |f̄| (m/s²). f is rotated to the bin start at
+    mid-sample, ΔR_j·Exp(−θ_j/2)·f_j."""
+    a_axes = np.asarray(record.accel_axes)
+    f = _grid(record.accel if a_axes.all() else np.where(a_axes, record.accel, 0.0), K, m, c, nc)
+    half = _cross(th, f)
+    half *= 0.5
+    plus = f + half
+    f -= half  # f − θ×f/2
+    f0 = _rotate(L, f)
+    Fc = np.einsum("knij,jkn->kni", RC, _wsum(f0, dtL))  # (K, nc, 3) ∫ f0 dt per chunk
+    mean_f = Fc.sum(axis=1) / Dt[:, None]
+    # ∂ mean_f / ∂ b_g: ΔR(τ; b̂+δb) f ≈ ΔR f − ΔR [f]× J(τ) δb with ΔR(τ) J(τ) ≈ −(∫_0^τ ΔR ds), so
+    # G = (1/Δt) ∫ [f0(τ)]× (∫_0^τ ΔR ds) dτ, by the midpoint rule over the chunks
+    Mpart = np.cumsum(Mc, axis=1) - 0.5 * Mc
+    G = (skew(Fc) @ Mpart).sum(axis=1) / Dt[:, None, None]
+    g_mag = np.linalg.norm(mean_f, axis=1)
+    up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
+    # per-axis σ of one sample from first differences of f0 (insensitive to the turn of gravity in the
+    # bin-start frame with the Earth and the platform, which is no noise): ΔR_{j−1}ᵀ(f0_j − f0_{j−1}) ≈
+    # (f_j + θ_j×f_j/2) − (f_{j−1} − θ_{j−1}×f_{j−1}/2), rotation-invariant
+    minus = f
+    d_in = plus[:, 1:] - minus[:, :-1]
+    d_in *= validL[1:] & validL[:-1]
+    ss = np.einsum("ajkn,ajkn->k", d_in, d_in)
+    if nc > 1:
+        d_bd = (plus[:, 0, :, 1:] - minus[:, c - 1, :, :-1]) * (validL[0, :, 1:] & validL[c - 1, :, :-1])
+        ss = ss + np.einsum("akn,akn->k", d_bd, d_bd)
+    scatter = np.sqrt(ss / np.maximum(2 * 3 * (counts - 1), 1))
+    vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
+    sigma_f = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts))
+    return up, G, sigma_f / np.where(g_mag > 0, g_mag, 1.0), g_mag
 
 
 def preintegrate(
@@ -116,13 +233,22 @@ def preintegrate(
     accel_noise_density=(0.0, 0.0, 0.0),
     bias_hat=(0.0, 0.0, 0.0),
     yaw_rate_offset: float = 0.0,
+    planar: bool = False,
+    levelling: bool = True,
 ) -> Bins:
     """Summarise ``record`` into bins of ``bin_s`` seconds.
 
     gyro_noise_density: ARW per axis (rad/√s) for ``cov``; accel_noise_density: VRW (m/s/√s) for
     ``up_sigma``; bias_hat: gyro bias (rad/s) removed before integrating (the factors correct the
-    rest to first order through J); yaw_rate_offset (rad/s) is added to ω_z for the planar Δψ(τ)
-    (Ω·sin L makes it the heading change relative to north).
+    rest to first order through J). ``levelling=False`` skips the accelerometer (up, dfdb,
+    up_sigma and specific_force are then None); ``planar`` also computes the planar summaries (else None), with
+    yaw_rate_offset (rad/s) added to ω_z for the planar Δψ(τ) (Ω·sin L makes it the heading change
+    relative to north).
+
+    Layout: each bin's samples form ``nc`` chunks of ``c`` ≈ √m samples; arrays are component-first
+    (·, c, K, nc) so that the exact prefix product inside the chunks is a loop over c, vectorised over
+    all chunks, and the chunk starts a loop over nc, vectorised over bins. Sums over a bin are taken
+    in the chunk-start frame and rotated once per chunk.
     """
     if not (MIN_BIN_S <= bin_s <= MAX_BIN_S):
         raise ValueError(f"bin length {bin_s} s outside [{MIN_BIN_S}, {MAX_BIN_S}] s")
@@ -134,74 +260,92 @@ def preintegrate(
     K = nodes.size - 1
     counts = np.diff(nodes)
     m = int(counts.max())
-    # (K, m) sample index grid, padded with -1 (identity rotation, zero weight)
-    j = np.arange(m)
-    idx = nodes[:-1, None] + 1 + j[None, :]
-    valid = j[None, :] < counts[:, None]
-    idx = np.where(valid, idx, 0)
-    dts = np.where(valid, np.diff(t, prepend=t[0])[idx], 0.0)
+    c = max(1, int(np.ceil(np.sqrt(m))))
+    nc = -(-m // c)
+    j = np.arange(c * nc)
+    valid = j[None, :] < counts[:, None]  # (K, c·nc); padding = identity rotation, zero weight
+    dt_s = np.diff(t, prepend=t[0])[:, None]
+    dtL = _grid(dt_s, K, m, c, nc)[0]  # (c, K, nc)
+    validL = dtL > 0
     b_hat = np.asarray(bias_hat, dtype=float)
     axes = np.asarray(record.gyro_axes)
-    w = np.where(axes, record.gyro, 0.0)[idx] - np.where(axes, b_hat, 0.0)
-    theta = w * dts[..., None]
-    P = _prefix_products(quat_from_rotvec(theta))
-    R = quat_to_matrix(P)  # (K, m, 3, 3) ΔR from the bin start to the end of sample j
-    R_end = R[np.arange(K), counts - 1]
-    R_prev = np.concatenate([np.broadcast_to(np.eye(3), (K, 1, 3, 3)), R[:, :-1]], axis=1)
-    R_mid = 0.5 * (R_prev + R)
-    dtw = dts[..., None, None]
-    Rdt = R_mid * dtw
-    M = Rdt.sum(axis=1).swapaxes(1, 2)
-    # Jacobian wrt bias (gtsam's delRdelBiasOmega): −ΔRᵀ Σ_j R_j Jr(θ_j) dt_j, and R_j Jr(θ_j) = R_{j−1} Jl(θ_j)
-    # = R_mid,j − R_{j−1}[θ_j]×²/12 + O(θ³): the midpoint sum Mᵀ plus that second-order term
-    Wt = skew(theta)
-    corr = _sum_products(R_prev * dtw, Wt @ Wt) / 12.0
-    J = -np.swapaxes(R_end, 1, 2) @ (np.swapaxes(M, 1, 2) - corr)
-    N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
-    Aq = (R * np.sqrt(N2)[None, None, None, :] * np.sqrt(dts)[..., None, None]).transpose(0, 2, 1, 3).reshape(K, 3, 3 * m)
-    S_Q = Aq @ np.swapaxes(Aq, 1, 2)  # Σ_j R_j diag(N²) R_jᵀ dt_j
-    cov = np.swapaxes(R_end, 1, 2) @ S_Q @ R_end
+    gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
+    th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
+    th *= dtL  # (3, c, K, nc) rotation vector of each sample
+    q = _exp_quat(th)
+    L = np.empty_like(q)  # prefix products inside each chunk
+    L[:, 0] = q[:, 0]
+    for i in range(1, c):
+        _qmul(L[:, i - 1], q[:, i], out=L[:, i])
+    T = L[:, c - 1]  # (4, K, nc) chunk totals
+    Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
+    Cs[3, :, 0] = 1.0
+    for i in range(1, nc):
+        _qmul(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
+    dR = _matrices(_qmul(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
+    RC = _matrices(Cs)  # (K, nc, 3, 3)
     Dt = t[nodes[1:]] - t[nodes[:-1]]
-    # accelerometer: specific force in the bin-start frame
-    a_axes = np.asarray(record.accel_axes)
-    f = np.where(a_axes, record.accel, 0.0)[idx]
-    f0 = (R_mid @ f[..., None])[..., 0]
-    mean_f = (f0 * dts[..., None]).sum(1) / Dt[:, None]
-    # ∂ mean_f / ∂ b_g: ΔR(τ; b̂+δb) f ≈ ΔR f − ΔR [f]× J(τ) δb with ΔR(τ) J(τ) ≈ −(∫_0^τ ΔR ds), so
-    # G = (1/Δt) Σ_j [f0_j]× (∫_0^{τ_j} ΔR ds) dt_j
-    Mpart = np.cumsum(Rdt, axis=1) - 0.5 * Rdt  # ∫ up to the middle of sample j
-    G = _sum_products(skew(f0) * dtw, Mpart) / Dt[:, None, None]
-    g_mag = np.linalg.norm(mean_f, axis=1)
-    up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
-    # per-axis σ of one sample from first differences (insensitive to the slow turn of gravity in the
-    # bin-start frame with the Earth, which is no noise)
-    dpair = (f0[:, 1:] - f0[:, :-1]) * (valid[:, 1:] & valid[:, :-1])[..., None]
-    scatter = np.sqrt((dpair**2).sum(axis=(1, 2)) / np.maximum(2 * 3 * (counts - 1), 1))
-    vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
-    sigma_f = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts))
-    up_sigma = sigma_f / np.where(g_mag > 0, g_mag, 1.0)
-    # planar summaries
-    wz = (np.where(axes[2], record.gyro[:, 2], 0.0) - b_hat[2] * axes[2])[idx] + yaw_rate_offset
-    wz = np.where(valid, wz, 0.0)
-    wx = np.where(valid, (np.where(axes[0], record.gyro[:, 0], 0.0) - b_hat[0] * axes[0])[idx], 0.0)
-    dpsi_cum = np.cumsum(wz * dts, axis=1)
-    psi_mid = dpsi_cum - 0.5 * wz * dts
-    C = (np.cos(psi_mid) * dts).sum(1)
-    S = (np.sin(psi_mid) * dts).sum(1)
+    eye = np.eye(3)
+
+    # Σ ΔR_mid dt (trapezoid per sample, ΔR_mid = (ΔR_{j−1} + ΔR_j)/2): chunk-local weights on ΔR_j
+    om = 0.5 * dtL
+    om[:-1] += 0.5 * dtL[1:]
+    VL = _monomials(L)  # (10, c, K, nc)
+    Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
+    Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
+    Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
+    # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
+    # small second-order term is rotated by the chunk's middle rotation
+    thd = th * dtL
+    W = np.empty((K, nc, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
+    x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
+    W -= x2[..., None, None] * eye
+    RCm = _matrices(_qmul(Cs, L[:, (c - 1) // 2]))
+    corr = (RCm @ W).sum(axis=1) / 12.0
+    J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
+
+    # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
+    N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
+    if np.all(N2 == N2[0]):
+        S_Q = N2[0] * Dt[:, None, None] * eye  # rotation-invariant
+    else:
+        RL = np.tensordot(ROT, VL, axes=(2, 0))  # (3, 3, c, K, nc)
+        RL *= np.sqrt(N2)[None, :, None, None, None] * np.sqrt(dtL)
+        X = RL.transpose(3, 4, 0, 1, 2).reshape(K, nc, 3, 3 * c)
+        S_Q = (RC @ (X @ np.swapaxes(X, 2, 3)) @ np.swapaxes(RC, 2, 3)).sum(axis=1)
+    cov = np.swapaxes(dR, 1, 2) @ S_Q @ dR
+    up = dfdb = up_sigma = g_mag = None
+    if levelling:
+        up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
+    dpsi = Z = C = S = None
+    if planar:
+        idx = np.where(valid, nodes[:-1, None] + 1 + j[None, :], 0)
+        dts = np.where(valid, dt_s[:, 0][idx], 0.0)
+        wz = (np.where(axes[2], record.gyro[:, 2], 0.0) - b_hat[2] * axes[2])[idx] + yaw_rate_offset
+        wz = np.where(valid, wz, 0.0)
+        wx = np.where(valid, (np.where(axes[0], record.gyro[:, 0], 0.0) - b_hat[0] * axes[0])[idx], 0.0)
+        psi_mid = np.cumsum(wz * dts, axis=1) - 0.5 * wz * dts
+        C = (np.cos(psi_mid) * dts).sum(1)
+        S = (np.sin(psi_mid) * dts).sum(1)
+        dpsi = (wz * dts).sum(1) - yaw_rate_offset * Dt
+        Z = (wx * dts).sum(1)
     return Bins(
         node_time=t[nodes],
         node_index=nodes,
         dt=Dt,
-        dR=R_end,
+        dR=dR,
         J=J,
         cov=cov,
-        M=M,
+        M=np.swapaxes(Mt, 1, 2),
         up=up,
-        dfdb=G,
+        dfdb=dfdb,
         up_sigma=up_sigma,
         t_mid=0.5 * (t[nodes[:-1]] + t[nodes[1:]]),
-        dpsi=(wz * dts).sum(1) - yaw_rate_offset * Dt,
-        Z=(wx * dts).sum(1),
+        dpsi=dpsi,
+        Z=Z,
         C=C,
         S=S,
         bias_hat=b_hat,

@@ -8,6 +8,7 @@ interval just before t_0, and an estimator propagating from t_0 uses rows 1..nâˆ
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -41,9 +42,9 @@ class ImuRecord:
     def n(self) -> int:
         return int(self.time.size)
 
-    @property
+    @cached_property
     def dt(self) -> float:
-        """Median sample period (s)."""
+        """Median sample period (s); records are not modified after construction."""
         return float(np.median(np.diff(self.time))) if self.n > 1 else float("nan")
 
     @property
