@@ -50,8 +50,11 @@ def bench_preintegration(rows, quick):
     p = gtsam.PreintegratedRotationParams()
     p.setGyroscopeCovariance(np.diag(N**2))
 
-    def ours():
-        return preintegrate(rec, 1.0, gyro_noise_density=N)
+    def ours():  # what gtsam computes: ΔR, bias Jacobian, covariance (and the Earth-rate matrix M)
+        return preintegrate(rec, 1.0, gyro_noise_density=N, levelling=False)
+
+    def ours_full():  # plus the levelling summaries every spatial estimator uses
+        return preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=np.asarray(tr.sensor.accel.noise_density))
 
     def theirs():
         out = []
@@ -63,11 +66,14 @@ def bench_preintegration(rows, quick):
             out.append(pim)
         return out
 
-    a = best_of(ours, 3 if quick else 7)
+    a = best_of(ours, 3 if quick else 9)
     b = best_of(theirs, 1 if quick else 3)
+    c = best_of(ours_full, 3 if quick else 9)
     bins, pims = ours(), theirs()
     err = max(np.linalg.norm(gtsam.Rot3.Logmap(pims[k].deltaRij().between(gtsam.Rot3(bins.dR[k])))) for k in range(600))
-    rows.append(("preintegration, 60,000 samples into 1-s bins (numpy vs gtsam fed sample by sample)", f"{a*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/a:.1f}x faster", f"max dR difference {err:.1e} rad", ">= 30x"))
+    cov = max(np.linalg.norm(pims[k].preintMeasCov() - bins.cov[k]) / np.linalg.norm(pims[k].preintMeasCov()) for k in range(600))
+    rows.append(("preintegration, 60,000 samples into 1-s bins: dR, bias Jacobian, covariance (numpy vs gtsam fed sample by sample)", f"{a*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/a:.1f}x faster", f"max dR difference {err:.1e} rad, covariance {cov:.0e} relative", ">= 30x"))
+    rows.append(("same, with the levelling summaries (accelerometer) every spatial estimator uses", f"{c*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/c:.1f}x faster", "", ""))
 
 
 def bench_generation(rows, quick):

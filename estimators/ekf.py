@@ -160,7 +160,7 @@ def rts_initial(model, store: _Store, k_end: int):
 
 
 class _FilterBase(Estimator):
-    version = "1.0"
+    version = "1.1"
     models = ("spatial", "planar")
 
     def __init__(

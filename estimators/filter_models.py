@@ -47,7 +47,7 @@ import math
 import numpy as np
 
 from scenarios.earth import OMEGA_IE, earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
-from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix, skew
+from scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
 
 from .base import Problem
 from .preintegration import Bins, preintegrate
@@ -197,15 +197,6 @@ def _wrap_blocks(d):
 
 def wrap(a):
     return np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
-
-
-def across(f):
-    """(K, 2, 3) orthonormal bases of the planes perpendicular to f (K, 3): as spatial_graph._across."""
-    n = f / np.linalg.norm(f, axis=-1, keepdims=True)
-    a = np.where((np.abs(n[:, 0]) < 0.9)[:, None], np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
-    e1 = np.cross(n, a)
-    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
-    return np.stack([e1, np.cross(n, e1)], axis=1)
 
 
 # --- covariance hygiene -------------------------------------------------------------------------------

@@ -20,12 +20,12 @@ import numpy as np
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .lm import CoarseSearch, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
-from .spatial_graph import B, R, SpatialFactors
+from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
 
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.1"
+    version = "1.2"
     models = ("spatial",)
     online = True
     summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
@@ -64,7 +64,18 @@ class ISAM2Smoother(Estimator):
         """A fresh ISAM2 holding all factors up to node k_end, linearised at the propagated C0, bias."""
         isam = self._new_isam()
         isam.update(F.graph(k_end), F.initial_values(C0, bias, k_end))
+        self._level_from, self._partial = k_end, None
         return isam
+
+    def _flush(self, F: SpatialFactors, isam, k_end: int):
+        """Bring the levelling of bins not yet in a full block into ISAM2 (a partial block factor,
+        replacing the previous partial one) so that an estimate now uses all data up to node k_end."""
+        if self._level_from >= k_end:
+            return
+        g = gtsam.NonlinearFactorGraph()
+        g.add(F.level(self._level_from, k_end))
+        res = isam.update(g, gtsam.Values(), [] if self._partial is None else [self._partial])
+        self._partial = int(res.getNewFactorsIndices()[0])
 
     def _align(self, problem: Problem) -> Estimate:
         rec, lat, sensor = problem.record, problem.latitude, problem.sensor
@@ -84,22 +95,33 @@ class ISAM2Smoother(Estimator):
         while ei < len(eval_nodes) and eval_nodes[ei] <= first:
             self._report(out, F, isam, eval_nodes[ei])
             ei += 1
+        Rk, b = None, None
         for k in range(first, bins.K):
-            Rk = isam.calculateEstimateRot3(R(k)).matrix()
-            b = np.asarray(isam.calculateEstimateVector(B))
+            if Rk is None or k % self.relinearize_skip == 0:  # refresh the propagation from the estimate
+                Rk = isam.calculateEstimateRot3(R(k)).matrix()
+                b = np.asarray(isam.calculateEstimateVector(B))
             g = gtsam.NonlinearFactorGraph()
             g.add(F.gyro(k))
-            g.add(F.level(k))
+            remove = []
+            if k + 1 - self._level_from >= LEVEL_BLOCK:  # a full block of levelling factors
+                g.add(F.level(self._level_from, k + 1))
+                remove = [] if self._partial is None else [self._partial]
+                self._level_from, self._partial = k + 1, None
             v = gtsam.Values()
-            v.insert(R(k + 1), gtsam.Rot3(F.step(k, Rk, b)))
-            isam.update(g, v)
+            Rk = F.step(k, Rk, b)
+            v.insert(R(k + 1), gtsam.Rot3(Rk))
+            isam.update(g, v, remove)
             t_now = bins.node_time[k + 1]
             if not settled and (t_now >= next_check or k + 1 == bins.K):
                 next_check = t_now + self.check_every_s
                 search = search or self._coarse()
+                self._flush(F, isam, k + 1)
                 isam, settled = self._check(F, isam, search, k + 1)
+                Rk = None
             while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
+                self._flush(F, isam, k + 1)
                 self._report(out, F, isam, eval_nodes[ei])
+                Rk = None
                 ei += 1
         return out.build()
 

@@ -2,10 +2,11 @@
 
 Spatial model: gtsam's LevenbergMarquardtOptimizer on the factors of ``spatial_graph`` — the very
 factors ``isam2`` uses, so that batch against incremental is the only difference. gtsam rather than
-scipy because the factors are gtsam's own C++ AHRSFactor / AttitudeFactor on the SO(3) manifold.
+scipy because the gyro factors are gtsam's own C++ AHRSFactor on the SO(3) manifold.
 
-Planar model (the paper's own method, §V): scipy.optimize.least_squares on heading at every node
-plus the two gyro biases, with the zeroth-order prediction of eq. 14 or the exact one (DESIGN.md).
+Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse direct steps
+(``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
+prediction of eq. 14 or the exact one (DESIGN.md).
 
 Rotations make the cost non-convex, so the heading is found globally: a multi-start from ``starts``
 headings evenly spread on the circle is solved on a coarse graph (bins of ``coarse_bin_s``, exact
@@ -131,7 +132,7 @@ class CoarseSearch:
 
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.1"
+    version = "1.2"
     models = ("spatial", "planar")
     summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), multi-start"
 

@@ -8,15 +8,14 @@ heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (DESIGN.md):
               Z_k = Ω_h [cos ψ_k·C_k − sin ψ_k·S_k] + b_x·Δt         (exact; C_k, S_k from the yaw gyro)
   with σ = N_x √Δt; plus the turn-on priors on b_x and b_z.
 
-Solved by scipy.optimize.least_squares (trust-region reflective, sparse Jacobian) from a multi-start
-over the initial heading.
+Solved by Levenberg–Marquardt with sparse direct steps (scipy.sparse splu) from a multi-start over
+the initial heading.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import least_squares
 from scipy.sparse.linalg import splu
 
 from scenarios.earth import OMEGA_IE
@@ -77,12 +76,42 @@ class PlanarProblem:
         rel = np.concatenate([[0.0], np.cumsum(b.dpsi[:K] + self.Om_v * b.dt[:K] - bz * b.dt[:K])])
         return np.concatenate([psi0 + rel, [bx, bz]])
 
-    def solve(self, x0, K):
-        res = least_squares(
-            self.residuals, x0, jac=self.jacobian, args=(K,), method="trf", x_scale="jac",
-            tr_solver="lsmr", tr_options={"atol": 1e-12, "btol": 1e-12}, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200,
-        )
-        return res.x, float(res.cost)
+    def solve(self, x0, K, max_iterations: int = 100):
+        """Levenberg–Marquardt (Marquardt's diagonal scaling) from x0 on the first K bins, each step a
+        sparse direct solve (scipy splu) of the damped normal equations. → (x, cost = ½‖r‖²).
+
+        Not scipy's least_squares: on sparse problems its trust-region step is solved iteratively
+        (LSMR), and the tight yaw chain of 0.1-s bins (6000 nodes) makes that take tens of seconds per
+        solve (measured 4–120 s against 0.06 s here, same minimum)."""
+        x = np.asarray(x0, dtype=float).copy()
+        r = self.residuals(x, K)
+        cost = 0.5 * float(r @ r)
+        lam = 1e-6
+        for _ in range(max_iterations):
+            J = self.jacobian(x, K)
+            H = (J.T @ J).tocsc()
+            g = J.T @ r
+            D = sp.diags(np.maximum(H.diagonal(), 1e-300))
+            while True:
+                try:
+                    dx = splu((H + lam * D).tocsc()).solve(-g)
+                except RuntimeError:  # singular: damp harder
+                    dx = None
+                if dx is not None and np.all(np.isfinite(dx)):
+                    xn = x + dx
+                    rn = self.residuals(xn, K)
+                    cn = 0.5 * float(rn @ rn)
+                    if cn <= cost:
+                        break
+                lam *= 10.0
+                if lam > 1e12:
+                    return x, cost
+            lam = max(lam / 10.0, 1e-12)
+            converged = cost - cn <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12
+            x, r, cost = xn, rn, cn
+            if converged:
+                break
+        return x, cost
 
     def covariance_terms(self, x, K):
         """(σ ψ_0, σ ψ_K, σ b_x, σ b_z) from the Gauss–Newton information JᵀJ at x."""

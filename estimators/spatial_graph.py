@@ -30,9 +30,10 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from scenarios.earth import earth_rate_ned, level_from_specific_force
-from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix, skew
+from scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
 from scenarios.sensors import SensorModel
 
 from .preintegration import Bins
@@ -46,15 +47,6 @@ def R(k: int) -> int:
 
 B = gtsam.symbol("b", 0)
 A = gtsam.symbol("a", 0)
-
-
-def _across(f: np.ndarray) -> np.ndarray:
-    """2×3 orthonormal basis of the plane perpendicular to f."""
-    n = f / np.linalg.norm(f)
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(n, a)
-    e1 /= np.linalg.norm(e1)
-    return np.vstack([e1, np.cross(n, e1)])
 
 
 def _jr(w):
@@ -94,31 +86,60 @@ def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray,
     return error
 
 
-def level_factor(key_r, key_a, key_b, f_meas, mean_rot, dfdb, b_hat, up_ref, sigma: float):
-    """Levelling with accelerometer bias: P·(|f|·R_kᵀ·up + M̄·b_a − f(b_g)) = noise (m/s², 2 components).
+LEVEL_BLOCK = 10  # bins per levelling factor: one Python call linearises this many bins
+
+
+class Levelling:
+    """Levelling with accelerometer bias, per bin k: P_k·(|f_k|·R_kᵀ·up_k + M̄_k·b_a − f_k(b_g)) = noise
+    (m/s², 2 components across f_k, 1σ = up_sigma·|f|).
 
     The bias is fixed in the body at each sample, so rotated to the bin start and averaged it is
     M̄·b_a with M̄ = mean ΔR(τ) over the bin (Mᵀ/Δt) — not b_a: on a platform turning at a varying rate
     that difference alone costs several times the bound. f(b_g) = f_meas + dfdb·(b_g − b̂): the mean
     specific force rotated to the bin start depends on the gyro bias through the partial rotations.
+
+    ``factor(k0, k1)`` is one gtsam CustomFactor for bins k0..k1−1 (keys r_k0..r_k1−1, a_0, b_0), its
+    error and Jacobians computed for all its bins at once: a CustomFactor costs ~0.1 ms per call in
+    the Python boundary alone, so one per bin would dominate every linearisation.
     """
-    P = _across(f_meas)
-    g = float(np.linalg.norm(f_meas))
-    u = np.asarray(up_ref, dtype=float)
-    PM = P @ mean_rot
-    PG = P @ dfdb
 
-    def error(this, values, H):
-        p = values.atRot3(key_r).matrix().T @ u
-        ba = values.atVector(key_a)
-        db = values.atVector(key_b) - b_hat
-        if H is not None:
-            H[0] = g * (P @ skew(p))
-            H[1] = PM
-            H[2] = -PG
-        return P @ (g * p - f_meas) + PM @ ba - PG @ db
+    def __init__(self, bins: Bins, up_ref: np.ndarray):
+        f = bins.up * bins.specific_force[:, None]
+        self.P = across(f)  # (K, 2, 3)
+        self.g = bins.specific_force
+        self.u = np.asarray(up_ref, dtype=float)
+        self.Pf = np.einsum("kij,kj->ki", self.P, f)
+        self.PM = self.P @ np.swapaxes(bins.M, 1, 2) / bins.dt[:, None, None]
+        self.PG = self.P @ bins.dfdb
+        self.sigma = bins.up_sigma * bins.specific_force
+        self.b_hat = bins.bias_hat
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(2, sigma), [key_r, key_a, key_b], error)
+    def factor(self, k0: int, k1: int) -> gtsam.CustomFactor:
+        n = k1 - k0
+        keys = [R(k) for k in range(k0, k1)]
+        P, g, u, Pf = self.P[k0:k1], self.g[k0:k1], self.u[k0:k1], self.Pf[k0:k1]
+        PM, PG = self.PM[k0:k1], self.PG[k0:k1]
+        PMs, PGs = PM.reshape(2 * n, 3), -PG.reshape(2 * n, 3)
+        b_hat = self.b_hat
+
+        def error(this, values, H):
+            Rs = np.array([values.atRot3(key).matrix() for key in keys])
+            p = np.einsum("kji,kj->ki", Rs, u)  # R_kᵀ·up_k
+            ba = values.atVector(A)
+            db = values.atVector(B) - b_hat
+            e = g[:, None] * np.einsum("kij,kj->ki", P, p) - Pf + PM @ ba - PG @ db
+            if H is not None:
+                Hr = g[:, None, None] * (P @ skew(p))  # (n, 2, 3)
+                for i in range(n):
+                    Hi = np.zeros((2 * n, 3))
+                    Hi[2 * i : 2 * i + 2] = Hr[i]
+                    H[i] = Hi
+                H[n] = PMs
+                H[n + 1] = PGs
+            return e.reshape(-1)
+
+        model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(self.sigma[k0:k1], 2))
+        return gtsam.CustomFactor(model, keys + [A, B], error)
 
 
 def _exp(w: np.ndarray) -> np.ndarray:
@@ -148,15 +169,11 @@ class SpatialFactors:
         # "up" averaged over bin k in node-k body axes: exact, the inertial-frame up at mid-bin; in the
         # navigation frame, up turned by the Earth over half a bin, Exp(ω_ie^n Δt/2)·(−ẑ)
         if compensation == "exact":
-            up_ref = -np.array([_exp(self.omega * (tm - self.t0))[:, 2] for tm in bins.t_mid])
+            up_ref = -Rotation.from_rotvec(np.outer(bins.t_mid - self.t0, self.omega)).as_matrix()[:, :, 2]
         else:
-            up_ref = -np.array([_exp(self.omega * (tm - t0))[:, 2] for tm, t0 in zip(bins.t_mid, bins.node_time[:-1])])
+            up_ref = -Rotation.from_rotvec(np.outer(bins.t_mid - bins.node_time[:-1], self.omega)).as_matrix()[:, :, 2]
         self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
-        f = bins.up * bins.specific_force[:, None]
-        self._level = [
-            level_factor(R(k), A, B, f[k], bins.M[k].T / bins.dt[k], bins.dfdb[k], bins.bias_hat, up_ref[k], float(bins.up_sigma[k] * bins.specific_force[k]))
-            for k in range(bins.K)
-        ]
+        self.levelling = Levelling(bins, up_ref)
 
     # --- factors ---------------------------------------------------------------------------------
     def bias_prior(self):
@@ -175,8 +192,9 @@ class SpatialFactors:
             )
         return gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k])
 
-    def level(self, k: int):
-        return self._level[k]
+    def level(self, k0: int, k1: int | None = None):
+        """The levelling factor of bins k0..k1−1 (of bin k0 alone by default)."""
+        return self.levelling.factor(k0, k0 + 1 if k1 is None else k1)
 
     def graph(self, k_end: int) -> gtsam.NonlinearFactorGraph:
         """All factors using nodes 0..k_end."""
@@ -185,7 +203,8 @@ class SpatialFactors:
         g.add(self.accel_bias_prior())
         for k in range(k_end):
             g.add(self.gyro(k))
-            g.add(self.level(k))
+        for k0 in range(0, k_end, LEVEL_BLOCK):
+            g.add(self.level(k0, min(k0 + LEVEL_BLOCK, k_end)))
         return g
 
     # --- frames and values -----------------------------------------------------------------------

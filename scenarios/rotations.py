@@ -19,6 +19,15 @@ def skew(v) -> np.ndarray:
     return W
 
 
+def across(f: np.ndarray) -> np.ndarray:
+    """(K, 2, 3) orthonormal bases of the planes perpendicular to f (K, 3)."""
+    n = f / np.linalg.norm(f, axis=-1, keepdims=True)
+    a = np.where((np.abs(n[:, 0]) < 0.9)[:, None], np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    return np.stack([e1, np.cross(n, e1)], axis=1)
+
+
 def quat_from_euler_zyx(roll, pitch, yaw) -> np.ndarray:
     """q(C_nb) for ZYX Euler angles (yaw about z, then pitch about y, then roll about x)."""
     cr, sr = np.cos(0.5 * np.asarray(roll)), np.sin(0.5 * np.asarray(roll))
