@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def campaign(runs: int, estimator: str = "isam2", duration: float = 60.0) -> dict:
+def campaign(runs: int, estimator: str = "isam2", duration: float = 600.0) -> dict:
+    """Half carousel, half random yaw, tactical grade, 100 Hz: the paper's 10-min records by default."""
     return {
         "campaign": {"name": f"bench{runs}", "runs": runs // 2, "seed": 5, "eval_times_s": [duration]},
         "scenario": {"duration_s": duration, "rate_hz": 100, "grade": "tactical"},
@@ -61,7 +62,7 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=200)
     a = ap.parse_args(argv)
     t = throughput(a.runs)
-    print(f"campaign of {a.runs} isam2 runs (60-s records): serial {t['serial']:.1f} s, 2 processes {t['processes']:.1f} s "
+    print(f"campaign of {a.runs} isam2 runs (10-min records at 100 Hz): serial {t['serial']:.1f} s, 2 processes {t['processes']:.1f} s "
           f"({t['serial']/t['processes']:.2f}x), Dask LocalCluster of 2 {t['dask']:.1f} s ({t['serial']/t['dask']:.2f}x)")
     m100, m1000 = peak_rss_kib(100), peak_rss_kib(1000)
     print(f"peak RSS of a serial campaign: 100 runs {m100/1024:.0f} MiB, 1000 runs {m1000/1024:.0f} MiB (ratio {m1000/m100:.2f})")

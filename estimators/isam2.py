@@ -101,7 +101,8 @@ class ISAM2Smoother(Estimator):
                 Rk = isam.calculateEstimateRot3(R(k)).matrix()
                 b = np.asarray(isam.calculateEstimateVector(B))
             g = gtsam.NonlinearFactorGraph()
-            g.add(F.gyro(k))
+            for f in F.gyro(k):
+                g.add(f)
             remove = []
             if k + 1 - self._level_from >= LEVEL_BLOCK:  # a full block of levelling factors
                 g.add(F.level(self._level_from, k + 1))

@@ -23,7 +23,7 @@ Two Earth-rate compensations:
   "integration limit": for a bin turning θ about the vertical the Earth-rate vector is off by ≈ θ/2).
   Measured here: gtsam 4.3's AHRSFactor applies omegaCoriolis multiplicatively, Exp(−Δt·R_iᵀω)·ΔR,
   which is exact for a stationary navigation frame, so the zeroth-order form is a CustomFactor
-  (``AdditiveCoriolisFactor``) with analytic Jacobians.
+  (``ZerothGyro``) with analytic Jacobians.
 """
 
 from __future__ import annotations
@@ -49,41 +49,99 @@ B = gtsam.symbol("b", 0)
 A = gtsam.symbol("a", 0)
 
 
-def _jr(w):
-    return gtsam.Rot3.ExpmapDerivative(np.asarray(w, dtype=float))
+def _so3_jacobians(w: np.ndarray):
+    """Right Jacobian Jr(w) and its inverse (gtsam's ExpmapDerivative / LogmapDerivative) for (n, 3)."""
+    t2 = np.einsum("ki,ki->k", w, w)
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    c = np.where(small, 1.0 / 12.0 + t2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    W = skew(w)
+    W2 = W @ W
+    eye = np.eye(3)
+    return eye - a[:, None, None] * W + b[:, None, None] * W2, eye + 0.5 * W + c[:, None, None] * W2
 
 
-def _jr_inv(w):
-    return gtsam.Rot3.LogmapDerivative(np.asarray(w, dtype=float))
+def _exp_m(w: np.ndarray) -> np.ndarray:
+    """Exp of rotation vectors (n, 3) → (n, 3, 3), Rodrigues with series near zero."""
+    t2 = np.einsum("ki,ki->k", w, w)
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    W = skew(w)
+    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 
-def _additive_error(dR: gtsam.Rot3, J: np.ndarray, dt: float, b_hat: np.ndarray, omega_n: np.ndarray):
-    """Error of the zeroth-order (additive) gyro factor, the paper's eq. 14 (``AdditiveCoriolisFactor``):
+def _log_m(M: np.ndarray) -> np.ndarray:
+    """Log of rotation matrices (n, 3, 3) → (n, 3): θ = atan2(|v|, (tr − 1)/2) from the skew part v,
+    accurate at small angles; scipy for the rare angle near π."""
+    v = 0.5 * np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
+    th = np.arctan2(s, c)
+    small = s < 1e-8
+    k = np.where(small, 1.0 + th**2 / 6.0, th / np.where(small, 1.0, s))
+    out = v * k[:, None]
+    far = th > 3.0
+    if np.any(far):
+        out[far] = Rotation.from_matrix(M[far]).as_rotvec()
+    return out
 
-    e = Log( Exp(φ)⁻¹ · R_iᵀR_j ),  φ = Log(ΔR·Exp(J δb)) − Δt·R_iᵀ·ω_ie^n.
+
+class ZerothGyro:
+    """The zeroth-order (additive) gyro factor, the paper's eq. 14, per bin k:
+
+    e_k = Log( Exp(φ_k)⁻¹ · R_kᵀR_{k+1} ),  φ_k = Log(ΔR_k·Exp(J_k δb)) − Δt_k·R_kᵀ·ω_ie^n,
+
+    with covariance ``bins.cov``. ``factor(k0, k1)`` is one gtsam CustomFactor for bins k0..k1−1 (keys
+    r_k0..r_k1, b_0) with analytic Jacobians, all its bins computed at once (see ``Levelling``).
     """
 
-    def error(this, values, H):
-        ki, kj, kb = this.keys()
-        Ri, Rj = values.atRot3(ki), values.atRot3(kj)
-        db = values.atVector(kb) - b_hat
-        dRb = dR.compose(gtsam.Rot3.Expmap(J @ db))
-        theta = gtsam.Rot3.Logmap(dRb)
-        Rim = Ri.matrix()
-        a = Rim.T @ omega_n * dt
-        phi = theta - a
-        X = Ri.between(Rj)
-        E = gtsam.Rot3.Expmap(phi).between(X)
-        e = gtsam.Rot3.Logmap(E)
-        if H is not None:
-            Jri = _jr_inv(e)
-            EtJ = E.matrix().T @ _jr(phi)
-            H[0] = Jri @ (-X.matrix().T + EtJ @ skew(a))
-            H[1] = Jri
-            H[2] = -Jri @ EtJ @ _jr_inv(theta) @ J
-        return e
+    def __init__(self, bins: Bins, omega_n: np.ndarray):
+        self.bins = bins
+        self.omega = np.asarray(omega_n, dtype=float)
 
-    return error
+    def factor(self, k0: int, k1: int) -> gtsam.CustomFactor:
+        b = self.bins
+        n = k1 - k0
+        keys = [R(k) for k in range(k0, k1 + 1)]
+        dR, J, dt, b_hat, omega = b.dR[k0:k1], b.J[k0:k1], b.dt[k0:k1], b.bias_hat, self.omega
+        cov = np.zeros((3 * n, 3 * n))
+        for i in range(n):
+            cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = b.cov[k0 + i]
+
+        def error(this, values, H):
+            Rs = np.array([values.atRot3(key).matrix() for key in keys])
+            Ri, Rj = Rs[:-1], Rs[1:]
+            db = values.atVector(B) - b_hat
+            theta = _log_m(dR @ _exp_m(J @ db))
+            a = np.einsum("kji,j->ki", Ri, omega) * dt[:, None]
+            phi = theta - a
+            X = np.swapaxes(Ri, 1, 2) @ Rj
+            E = np.swapaxes(_exp_m(phi), 1, 2) @ X
+            e = _log_m(E)
+            if H is not None:
+                Jr_phi = _so3_jacobians(phi)[0]
+                Jri_e = _so3_jacobians(e)[1]
+                Jri_theta = _so3_jacobians(theta)[1]
+                EtJ = np.swapaxes(E, 1, 2) @ Jr_phi
+                Hi = Jri_e @ (-np.swapaxes(X, 1, 2) + EtJ @ skew(a))
+                Hb = -Jri_e @ EtJ @ Jri_theta @ J
+                for m in range(n + 1):
+                    Hm = np.zeros((3 * n, 3))
+                    if m < n:
+                        Hm[3 * m : 3 * m + 3] = Hi[m]
+                    if m > 0:
+                        Hm[3 * m - 3 : 3 * m] = Jri_e[m - 1]
+                    H[m] = Hm
+                H[n + 1] = Hb.reshape(3 * n, 3)
+            return e.reshape(-1)
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), keys + [B], error)
 
 
 LEVEL_BLOCK = 10  # bins per levelling factor: one Python call linearises this many bins
@@ -174,6 +232,7 @@ class SpatialFactors:
             up_ref = -Rotation.from_rotvec(np.outer(bins.t_mid - bins.node_time[:-1], self.omega)).as_matrix()[:, :, 2]
         self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
         self.levelling = Levelling(bins, up_ref)
+        self.zeroth = ZerothGyro(bins, self.omega)
 
     # --- factors ---------------------------------------------------------------------------------
     def bias_prior(self):
@@ -182,15 +241,13 @@ class SpatialFactors:
     def accel_bias_prior(self):
         return gtsam.PriorFactorVector(A, np.zeros(3), gtsam.noiseModel.Diagonal.Sigmas(self.accel_bias_sigma))
 
-    def gyro(self, k: int):
+    def gyro(self, k0: int, k1: int | None = None):
+        """The gyro factors of bins k0..k1−1 (of bin k0 alone by default): a list of stock AHRSFactors
+        (exact), or one blocked zeroth-order factor."""
+        k1 = k0 + 1 if k1 is None else k1
         if self.compensation == "zeroth":
-            b = self.bins
-            return gtsam.CustomFactor(
-                gtsam.noiseModel.Gaussian.Covariance(b.cov[k]),
-                [R(k), R(k + 1), B],
-                _additive_error(gtsam.Rot3(b.dR[k]), b.J[k], float(b.dt[k]), b.bias_hat, self.omega),
-            )
-        return gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k])
+            return [self.zeroth.factor(k0, k1)]
+        return [gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k]) for k in range(k0, k1)]
 
     def level(self, k0: int, k1: int | None = None):
         """The levelling factor of bins k0..k1−1 (of bin k0 alone by default)."""
@@ -201,10 +258,11 @@ class SpatialFactors:
         g = gtsam.NonlinearFactorGraph()
         g.add(self.bias_prior())
         g.add(self.accel_bias_prior())
-        for k in range(k_end):
-            g.add(self.gyro(k))
         for k0 in range(0, k_end, LEVEL_BLOCK):
-            g.add(self.level(k0, min(k0 + LEVEL_BLOCK, k_end)))
+            k1 = min(k0 + LEVEL_BLOCK, k_end)
+            for f in self.gyro(k0, k1):
+                g.add(f)
+            g.add(self.level(k0, k1))
         return g
 
     # --- frames and values -----------------------------------------------------------------------

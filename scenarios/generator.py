@@ -17,7 +17,7 @@ from scipy.signal import lfilter
 from . import motion
 from .earth import earth_rate_ned, gravity_ned
 from .record import ImuRecord, Truth
-from .rotations import quat_conj, quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_rotate_inverse, quat_to_rotvec
+from .rotations import quat_from_euler_zyx, quat_from_rotvec
 from .sensors import SensorModel, TriadErrors
 from .spec import ScenarioSpec
 from .units import wrap_angle
@@ -90,6 +90,38 @@ def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noi
     return measured, b0, bias_t
 
 
+def _rates_and_up(q: np.ndarray, q_earth: np.ndarray, dt: float, up_n: np.ndarray):
+    """ω_ib^b over each interval, the rotation vector of q*_{k−1} ⊗ q_earth ⊗ q_k divided by dt (n, 3),
+    and C_bn·up_n at each attitude (n+1, 3), from scalar-last q (n+1, 4): component arrays, no stacking."""
+    x, y, z, w = np.ascontiguousarray(q.T)
+    ex, ey, ez, ew = (float(c) for c in q_earth)
+    px, py, pz, pw = -x[:-1], -y[:-1], -z[:-1], w[:-1]  # q*_{k−1}
+    ax = pw * ex + px * ew + py * ez - pz * ey
+    ay = pw * ey - px * ez + py * ew + pz * ex
+    az = pw * ez + px * ey - py * ex + pz * ew
+    aw = pw * ew - px * ex - py * ey - pz * ez
+    cx, cy, cz, cw = x[1:], y[1:], z[1:], w[1:]
+    dx = aw * cx + ax * cw + ay * cz - az * cy
+    dy = aw * cy - ax * cz + ay * cw + az * cx
+    dz = aw * cz + ax * cy - ay * cx + az * cw
+    dw = aw * cw - ax * cx - ay * cy - az * cz
+    sgn = np.where(dw < 0, -1.0, 1.0)  # shortest rotation
+    s = np.sqrt(dx * dx + dy * dy + dz * dz)
+    aw_ = np.abs(dw)
+    small = s < 1e-8
+    k = np.where(small, 2.0 / np.where(aw_ == 0, 1.0, aw_), 2.0 * np.arctan2(s, aw_) / np.where(small, 1.0, s)) * (sgn / dt)
+    omega = np.empty((dx.size, 3))
+    omega[:, 0], omega[:, 1], omega[:, 2] = dx * k, dy * k, dz * k
+    # C_qᵀ·v = v + w·t − u×t with t = 2·(v × u)
+    vx, vy, vz = (float(c) for c in up_n)
+    tx, ty, tz = 2.0 * (vy * z - vz * y), 2.0 * (vz * x - vx * z), 2.0 * (vx * y - vy * x)
+    up = np.empty((x.size, 3))
+    up[:, 0] = vx + w * tx - (y * tz - z * ty)
+    up[:, 1] = vy + w * ty - (z * tx - x * tz)
+    up[:, 2] = vz + w * tz - (x * ty - y * tx)
+    return omega, up
+
+
 def generate(spec: ScenarioSpec, seed=0) -> tuple[ImuRecord, Truth]:
     """Simulate one run of ``spec``. Same spec and seed → bit-identical arrays."""
     ss = seed_sequence(seed)
@@ -102,9 +134,8 @@ def generate(spec: ScenarioSpec, seed=0) -> tuple[ImuRecord, Truth]:
     roll, pitch, yaw = attitude_profile(spec, t_ext, _child(ss, _MOTION), heading0)
     q = quat_from_euler_zyx(roll, pitch, yaw)  # C_nb at t_{−1} .. t_{n−1}
     q_earth = quat_from_rotvec(earth_rate_ned(lat) * dt)
-    prev, curr = q[:-1], q[1:]
-    omega = quat_to_rotvec(quat_mul(quat_mul(quat_conj(prev), q_earth), curr)) / dt  # ω_ib^b, mean over each interval
-    up_body = quat_rotate_inverse(q, -gravity_ned(lat))  # C_bn·(−g^n) at each attitude
+    omega, up_body = _rates_and_up(q, q_earth, dt, -gravity_ned(lat))
+
     f = 0.5 * (up_body[:-1] + up_body[1:])
     sensor: SensorModel = spec.sensor_model()
     gyro, gb0, gbt = _apply_errors(omega, sensor.gyro, dt, _child(ss, _GYRO_BIAS), _child(ss, _GYRO_NOISE), _child(ss, _GYRO_DRIFT), _child(ss, _GYRO_RRW))

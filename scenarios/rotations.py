@@ -59,12 +59,6 @@ def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    q = np.array(q, dtype=float, copy=True)
-    q[..., :3] *= -1.0
-    return q
-
-
 def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
     """Exp map: rotation vector (rad) → unit quaternion; accurate for tiny angles."""
     v = np.asarray(v, dtype=float)
@@ -74,17 +68,6 @@ def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
     small = th < 1e-4
     k = np.where(small, 0.5 - th**2 / 48.0, np.sin(half) / np.where(small, 1.0, th))
     return np.concatenate([v * k[..., None], np.cos(half)[..., None]], axis=-1)
-
-
-def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """Log map: unit quaternion → rotation vector (rad), shortest rotation."""
-    q = np.asarray(q, dtype=float)
-    q = np.where(q[..., 3:4] < 0, -q, q)
-    s = np.linalg.norm(q[..., :3], axis=-1)
-    th = 2.0 * np.arctan2(s, q[..., 3])
-    small = s < 1e-8
-    k = np.where(small, 2.0 / np.where(q[..., 3] == 0, 1.0, q[..., 3]), th / np.where(small, 1.0, s))
-    return q[..., :3] * k[..., None]
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -97,8 +80,3 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
         ],
         axis=-2,
     )
-
-
-def quat_rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """C_qᵀ · v (vector in the rotated frame's coordinates) for each q."""
-    return np.einsum("...ji,...j->...i", quat_to_matrix(q), np.broadcast_to(v, np.shape(q)[:-1] + (3,)))

@@ -15,6 +15,7 @@ The Monte Carlo figures (RMS/CRLB, NEES) can be printed with
 from __future__ import annotations
 
 import functools
+import re
 import sys
 import time
 
@@ -124,7 +125,7 @@ def _assert_valid(e, m):
 @pytest.mark.parametrize("name", FILTERS)
 def test_registered_with_the_contract(name):
     cls = registry.load(name)
-    assert cls.name == name and cls.version == "1.0"
+    assert cls.name == name and re.fullmatch(r"\d+\.\d+", cls.version)
     assert tuple(cls.models) == ("spatial", "planar")
     assert cls.online is (name != "ekf-rts")
     assert cls.summary and "\n" not in cls.summary

@@ -347,10 +347,12 @@ COLS = ["model", "estimator", "bin_s", "compensation", "gyro_sigma_deg_h", "t_s"
 
 def render(R):
     cids = list(R.spec.campaigns)
-    R.notes.append(
-        "Runs per point are far below the paper's 500 (compute budget of this machine); 0.1-s bins, the costliest, have the fewest. "
-        "The spatial triad is not run at 0.1-s bins (several minutes per run here)."
-    )
+    fewest = min(R.runs_per_point(c) for c in cids)
+    if fewest < 500:
+        R.notes.append(
+            f"Runs per point are below the paper's 500 where the spec says so (fewest: {fewest}); the 95% bootstrap "
+            "intervals of every RMS show what that costs. 0.1-s bins, the costliest, have the fewest."
+        )
     R.heading("Fig. 4 — trajectories and the bandwidth parameter", 2)
     _fig4(R)
     s = _table(R, cids)
