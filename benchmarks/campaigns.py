@@ -1,6 +1,6 @@
 """Campaign throughput and memory: executors side by side on the same campaign, in one run.
 
-    python benchmarks/campaigns.py [--runs 200]
+    python benchmarks/campaigns.py [--runs 200] [--rounds 2]
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -27,16 +29,20 @@ def campaign(runs: int, estimator: str = "isam2", duration: float = 600.0) -> di
     }
 
 
-def throughput(runs: int):
+def throughput(runs: int, rounds: int = 2):
+    """Best wall time (s) per executor over ``rounds`` rounds, the executors' order rotated each round:
+    on a shared machine the load drifts by tens of percent over minutes."""
     from compare.campaign import Campaign
     from compare.runner import run_campaign
 
+    order = ["serial", "processes", "dask"]
     out = {}
-    for ex in ("serial", "processes", "dask"):
-        with tempfile.TemporaryDirectory() as d:
-            t0 = time.perf_counter()
-            run_campaign(Campaign.from_mapping(campaign(runs)), executor=ex, jobs=2, results=d)
-            out[ex] = time.perf_counter() - t0
+    for r in range(rounds):
+        for ex in order[r % 3 :] + order[: r % 3]:
+            with tempfile.TemporaryDirectory() as d:
+                t0 = time.perf_counter()
+                run_campaign(Campaign.from_mapping(campaign(runs)), executor=ex, jobs=2, results=d)
+                out[ex] = min(out.get(ex, np.inf), time.perf_counter() - t0)
     return out
 
 
@@ -60,9 +66,10 @@ def peak_rss_kib(runs: int) -> int:
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=2)
     a = ap.parse_args(argv)
-    t = throughput(a.runs)
-    print(f"campaign of {a.runs} isam2 runs (10-min records at 100 Hz): serial {t['serial']:.1f} s, 2 processes {t['processes']:.1f} s "
+    t = throughput(a.runs, a.rounds)
+    print(f"campaign of {a.runs} isam2 runs (10-min records at 100 Hz), best of {a.rounds} rounds: serial {t['serial']:.1f} s, 2 processes {t['processes']:.1f} s "
           f"({t['serial']/t['processes']:.2f}x), Dask LocalCluster of 2 {t['dask']:.1f} s ({t['serial']/t['dask']:.2f}x)")
     m100, m1000 = peak_rss_kib(100), peak_rss_kib(1000)
     print(f"peak RSS of a serial campaign: 100 runs {m100/1024:.0f} MiB, 1000 runs {m1000/1024:.0f} MiB (ratio {m1000/m100:.2f})")
