@@ -1,9 +1,12 @@
 """``isam2``: incremental smoothing (gtsam ISAM2) over the preintegral pose graph, estimate after each bin.
 
-The same factors as ``lm`` (``spatial_graph``): zeroth-order compensation through gtsam's AHRSFactor
-with omegaCoriolis, exact compensation through the inertial-frame formulation (stock AHRSFactor with
-zero omegaCoriolis and a levelling reference turning with the Earth). Bias is a variable; ISAM2 uses
-QR factorisation (Cholesky raises IndeterminateSystemException while heading is barely observable).
+The same factors as ``lm`` (``spatial_graph``): zeroth-order compensation through the additive
+factor of eq. 14 (``ZerothGyro``), exact compensation through the inertial-frame formulation (stock
+AHRSFactor with zero omegaCoriolis and a levelling reference turning with the Earth). Bias is a
+variable; ISAM2 uses QR factorisation (Cholesky raises IndeterminateSystemException while heading is
+barely observable). One gyro factor and one new node per bin; the levelling factors enter in blocks
+of ``LEVEL_BLOCK`` bins, and before every estimate the bins not yet in a block are added as a partial
+block (replaced when the block completes), so each estimate uses all data so far.
 
 Convergence from any initial heading: ISAM2 starts with heading 0. Gauss–Newton cannot leave the
 antipode of the true heading (the Earth-rate gradient vanishes there), so at checkpoints (every

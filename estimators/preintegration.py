@@ -83,6 +83,16 @@ for (i, l), terms in {
         ROT[i, l, c] = s
 
 
+def _horner(x: np.ndarray, coeffs) -> np.ndarray:
+    """Σ coeffs[i]·x^i, in place on one new array."""
+    out = x * coeffs[-1]
+    for a in coeffs[-2:0:-1]:
+        out += a
+        out *= x
+    out += coeffs[0]
+    return out
+
+
 def _exp_quat(th: np.ndarray) -> np.ndarray:
     """Exp of rotation vectors th (3, ...) as quaternions (4, ...) [x, y, z, w]; a Taylor series of
     cos(θ/2), sin(θ/2)/θ (exact to 1e-19 below 0.1 rad, i.e. rates below 10 rad/s at 100 Hz)."""
@@ -91,22 +101,8 @@ def _exp_quat(th: np.ndarray) -> np.ndarray:
     x += th[2] * th[2]
     q = np.empty((4,) + x.shape)
     if x.size and float(x.max()) < 0.01:
-        c = x * (1 / 10321920)
-        c -= 1 / 46080
-        c *= x
-        c += 1 / 384
-        c *= x
-        c -= 1 / 8
-        c *= x
-        c += 1.0
-        s = x * (1 / 185794560)
-        s -= 1 / 645120
-        s *= x
-        s += 1 / 3840
-        s *= x
-        s -= 1 / 48
-        s *= x
-        s += 0.5
+        c = _horner(x, (1.0, -1 / 8, 1 / 384, -1 / 46080, 1 / 10321920))  # cos(θ/2), x = θ²
+        s = _horner(x, (0.5, -1 / 48, 1 / 3840, -1 / 645120, 1 / 185794560))  # sin(θ/2)/θ
     else:
         a = np.sqrt(x)
         small = a < 1e-4
