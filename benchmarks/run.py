@@ -108,6 +108,9 @@ def bench_estimators(rows, quick):
 
 
 def main(argv=None):
+    from compare import allocator
+
+    allocator.tune()  # as the CLI and every campaign worker do (compare/allocator.py)
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", nargs="*")

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import allocator
+
 EXIT_USAGE = 2
 UNOBSERVABLE_DEG = 30.0  # a heading 1σ beyond this is reported as "not observable from these data"
 DEFAULT_GYRO_BIAS_PRIOR_DEG_H = 10.0
@@ -303,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    allocator.tune()
     try:
         parser = build_parser()
         a = parser.parse_args(argv)

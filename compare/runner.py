@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import allocator
 from .campaign import Campaign, CampaignError, Unit, aiding_uniform, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
 from .metrics import run_metrics, summarize
 from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning
@@ -49,35 +50,9 @@ IN_FLIGHT_PER_WORKER = 2
 
 # ---------------------------------------------------------------------------------------------------
 # one unit of work (runs in a worker)
-_MALLOC_TUNED = False
-
-
-def _tune_malloc() -> None:
-    """Undo the allocator setting Dask's nanny gives its workers (MALLOC_TRIM_THRESHOLD_=65536).
-
-    Setting that variable also freezes glibc's mmap threshold at 128 KiB, so every large numpy
-    temporary becomes a fresh mmap and is page-faulted in again: measured 2.4× slower scenario
-    generation on a Dask worker than in a plain process. Large thresholds restore the default
-    behaviour; once per process, glibc only, nothing if the variable is not set."""
-    global _MALLOC_TUNED
-    if _MALLOC_TUNED:
-        return
-    _MALLOC_TUNED = True
-    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-3, 32 * 1024 * 1024)  # M_MMAP_THRESHOLD: glibc's maximum on 64-bit
-        libc.mallopt(-1, 1024 * 1024 * 1024)  # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
-        pass
-
-
 def execute_unit(unit: Unit) -> list[tuple[str, dict, list[str]]]:
     """Generate the unit's scenario once, run every task on it. → [(key, columns, grid_keys)]."""
-    _tune_malloc()
+    allocator.tune()
     from estimators import registry
     from scenarios import ScenarioSpec, generate
     from scenarios.crlb import heading_bound

@@ -273,11 +273,16 @@ def _remove_stale_tmp(path: str) -> None:
         pass
 
 
+MERGE_EVERY = 256
+
+
 def _load_dir(d: Path, keys=None) -> pd.DataFrame:
+    """One campaign's rows. Files are gathered as Arrow tables and merged every ``MERGE_EVERY`` files
+    (one small DataFrame per file cost ~45 KB each: 140 MB transiently for 3000 runs)."""
     if not d.is_dir():
         return pd.DataFrame(columns=FIXED_COLUMNS)
     wanted = None if keys is None else set(keys)
-    frames = []
+    tables: list[pa.Table] = []
     for p in sorted(d.glob(f"*{SUFFIX}")):
         key = p.name[: -len(SUFFIX)]
         if wanted is not None and key not in wanted:
@@ -288,10 +293,12 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
         except Exception as e:
             warnings.warn(f"{p}: unreadable results file skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=3)
             continue
-        frames.append(t.to_pandas())
-    if not frames:
+        tables.append(t)
+        if len(tables) >= MERGE_EVERY:
+            tables = [pa.concat_tables(tables, promote_options="permissive").combine_chunks()]
+    if not tables:
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = pd.concat(frames, ignore_index=True)
+    df = pa.concat_tables(tables, promote_options="permissive").to_pandas()
     return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
