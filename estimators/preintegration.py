@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenarios.record import ImuRecord
-from scenarios.rotations import skew
+from scenarios.rotations import quat_mul_components, skew
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
@@ -111,19 +111,6 @@ def _exp_quat(th: np.ndarray) -> np.ndarray:
     np.multiply(th, s, out=q[:3])
     q[3] = c
     return q
-
-
-def _qmul(p, q, out=None) -> np.ndarray:
-    """Hamilton product of component-first quaternion arrays (4, ...)."""
-    px, py, pz, pw = p
-    qx, qy, qz, qw = q
-    if out is None:
-        out = np.empty((4,) + np.broadcast_shapes(px.shape, qx.shape))
-    out[0] = pw * qx + px * qw + py * qz - pz * qy
-    out[1] = pw * qy - px * qz + py * qw + pz * qx
-    out[2] = pw * qz + px * qy - py * qx + pz * qw
-    out[3] = pw * qw - px * qx - py * qy - pz * qz
-    return out
 
 
 _PAIRS = ((3, 3), (0, 0), (1, 1), (2, 2), (3, 0), (3, 1), (3, 2), (0, 1), (0, 2), (1, 2))
@@ -272,13 +259,13 @@ def preintegrate(
     L = np.empty_like(q)  # prefix products inside each chunk
     L[:, 0] = q[:, 0]
     for i in range(1, c):
-        _qmul(L[:, i - 1], q[:, i], out=L[:, i])
+        quat_mul_components(L[:, i - 1], q[:, i], out=L[:, i])
     T = L[:, c - 1]  # (4, K, nc) chunk totals
     Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
     Cs[3, :, 0] = 1.0
     for i in range(1, nc):
-        _qmul(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
-    dR = _matrices(_qmul(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
+        quat_mul_components(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
+    dR = _matrices(quat_mul_components(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
     RC = _matrices(Cs)  # (K, nc, 3, 3)
     Dt = t[nodes[1:]] - t[nodes[:-1]]
     eye = np.eye(3)
@@ -299,7 +286,7 @@ def preintegrate(
             W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
     x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
     W -= x2[..., None, None] * eye
-    RCm = _matrices(_qmul(Cs, L[:, (c - 1) // 2]))
+    RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
     corr = (RCm @ W).sum(axis=1) / 12.0
     J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
 

@@ -17,7 +17,7 @@ from scipy.signal import lfilter
 from . import motion
 from .earth import earth_rate_ned, gravity_ned
 from .record import ImuRecord, Truth
-from .rotations import quat_from_euler_zyx, quat_from_rotvec
+from .rotations import quat_from_euler_zyx, quat_from_rotvec, quat_mul_components
 from .sensors import SensorModel, TriadErrors
 from .spec import ScenarioSpec
 from .units import wrap_angle
@@ -94,17 +94,8 @@ def _rates_and_up(q: np.ndarray, q_earth: np.ndarray, dt: float, up_n: np.ndarra
     """ω_ib^b over each interval, the rotation vector of q*_{k−1} ⊗ q_earth ⊗ q_k divided by dt (n, 3),
     and C_bn·up_n at each attitude (n+1, 3), from scalar-last q (n+1, 4): component arrays, no stacking."""
     x, y, z, w = np.ascontiguousarray(q.T)
-    ex, ey, ez, ew = (float(c) for c in q_earth)
-    px, py, pz, pw = -x[:-1], -y[:-1], -z[:-1], w[:-1]  # q*_{k−1}
-    ax = pw * ex + px * ew + py * ez - pz * ey
-    ay = pw * ey - px * ez + py * ew + pz * ex
-    az = pw * ez + px * ey - py * ex + pz * ew
-    aw = pw * ew - px * ex - py * ey - pz * ez
-    cx, cy, cz, cw = x[1:], y[1:], z[1:], w[1:]
-    dx = aw * cx + ax * cw + ay * cz - az * cy
-    dy = aw * cy - ax * cz + ay * cw + az * cx
-    dz = aw * cz + ax * cy - ay * cx + az * cw
-    dw = aw * cw - ax * cx - ay * cy - az * cz
+    a = quat_mul_components((-x[:-1], -y[:-1], -z[:-1], w[:-1]), tuple(float(c) for c in q_earth))  # q*_{k−1} ⊗ q_earth
+    dx, dy, dz, dw = quat_mul_components(a, (x[1:], y[1:], z[1:], w[1:]))
     sgn = np.where(dw < 0, -1.0, 1.0)  # shortest rotation
     s = np.sqrt(dx * dx + dy * dy + dz * dz)
     aw_ = np.abs(dw)

@@ -44,19 +44,23 @@ def quat_from_euler_zyx(roll, pitch, yaw) -> np.ndarray:
     )
 
 
+def quat_mul_components(p, q, out=None) -> np.ndarray:
+    """Hamilton product p ⊗ q of component-first quaternions: p, q each four arrays or scalars
+    [x, y, z, w] (broadcasting), e.g. (4, ...) arrays. → (4, ...), written into ``out`` if given."""
+    px, py, pz, pw = p
+    qx, qy, qz, qw = q
+    if out is None:
+        out = np.empty((4,) + np.broadcast_shapes(np.shape(px), np.shape(qx)))
+    out[0] = pw * qx + px * qw + py * qz - pz * qy
+    out[1] = pw * qy - px * qz + py * qw + pz * qx
+    out[2] = pw * qz + px * qy - py * qx + pz * qw
+    out[3] = pw * qw - px * qx - py * qy - pz * qz
+    return out
+
+
 def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product p ⊗ q (rotation p then q in the body: C_p · C_q)."""
-    px, py, pz, pw = np.moveaxis(np.asarray(p), -1, 0)
-    qx, qy, qz, qw = np.moveaxis(np.asarray(q), -1, 0)
-    return np.stack(
-        [
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-            pw * qw - px * qx - py * qy - pz * qz,
-        ],
-        axis=-1,
-    )
+    """Hamilton product p ⊗ q (rotation p then q in the body: C_p · C_q), scalar-last (..., 4)."""
+    return np.moveaxis(quat_mul_components(np.moveaxis(np.asarray(p), -1, 0), np.moveaxis(np.asarray(q), -1, 0)), 0, -1)
 
 
 def quat_from_rotvec(v: np.ndarray) -> np.ndarray:

@@ -33,6 +33,21 @@ def _first_time(g, col, thr):
     return float(ok["t_s"].iloc[0]) if len(ok) else float("nan")
 
 
+def _curves(a, sm, f, smoothers, filters, col, smoother_label="{}"):
+    """Plot ``col`` over time on axes ``a``: smoothers solid (squares), filters dashed (circles).
+    → [(index, name, rows)] of the filters with data at this aid level."""
+    for i, name in enumerate(smoothers):
+        g = sm[sm["name"] == name]
+        a.plot(minutes(g["t_s"]), g[col], "s-", ms=3, color=color_of(name, i), label=smoother_label.format(name))
+    out = []
+    for i, name in enumerate(filters):
+        g = f[f["name"] == name]
+        if len(g):
+            a.plot(minutes(g["t_s"]), g[col], "o--", ms=3, color=color_of(name, i), label=name)
+            out.append((i, name, g))
+    return out
+
+
 def render(R):
     o = R.options
     filters = list(o.get("filters", ["ekf", "ukf", "ekf-rts"]))
@@ -49,15 +64,8 @@ def render(R):
     fig, ax = figure(1, len(levels), w=3.6, h=3.6, sharey=True)
     for j, lv in enumerate(levels):
         a = ax[0, j]
-        for i, name in enumerate(smoothers):
-            g = sm[sm["name"] == name]
-            a.plot(minutes(g["t_s"]), g["rms_initial_deg"], "s-", ms=3, color=color_of(name, i), label=f"{name} (no aid)")
         f = s[np.isclose(s["aid_deg"], lv)]
-        for i, name in enumerate(filters):
-            g = f[f["name"] == name]
-            if not len(g):
-                continue
-            a.plot(minutes(g["t_s"]), g["rms_initial_deg"], "o--", ms=3, color=color_of(name, i), label=name)
+        for i, name, g in _curves(a, sm, f, smoothers, filters, "rms_initial_deg", "{} (no aid)"):
             band(a, minutes(g["t_s"]), g["rms_initial_lo"], g["rms_initial_hi"], color_of(name, i), 0.1)
         b = sm.groupby("t_s")["crlb_initial_deg"].mean()
         a.plot(minutes(b.index), b.values, "k:", lw=2, label="CRLB, no aid")
@@ -111,17 +119,11 @@ def render(R):
         a = ax[0, j]
         a.axhspan(lo, hi, color="0.85", label=f"95% χ² band ({runs} runs)")
         a.axhline(1.0, color="k", lw=0.8)
-        for i, name in enumerate(smoothers):
-            g = sm[sm["name"] == name]
-            a.plot(minutes(g["t_s"]), g["nees_initial_mean"], "s-", ms=3, color=color_of(name, i), label=name)
         f = s[np.isclose(s["aid_deg"], lv)]
-        for i, name in enumerate(filters):
-            g = f[f["name"] == name]
-            if len(g):
-                a.plot(minutes(g["t_s"]), g["nees_initial_mean"], "o--", ms=3, color=color_of(name, i), label=name)
-                out = g[(g["nees_initial_mean"] > g["nees_initial_hi"]) | (g["nees_initial_mean"] < g["nees_initial_lo"])]
-                if len(out):
-                    incons.append(f"{name} ±{fmt(lv)}° at {len(out)} of {len(g)} times (max mean NEES {fmt(g['nees_initial_mean'].max())})")
+        for _, name, g in _curves(a, sm, f, smoothers, filters, "nees_initial_mean"):
+            out = g[(g["nees_initial_mean"] > g["nees_initial_hi"]) | (g["nees_initial_mean"] < g["nees_initial_lo"])]
+            if len(out):
+                incons.append(f"{name} ±{fmt(lv)}° at {len(out)} of {len(g)} times (max mean NEES {fmt(g['nees_initial_mean'].max())})")
         a.set_yscale("log")
         a.set_title(f"aid ±{fmt(lv)}°", fontsize=10)
         a.set_xlabel("time (min, log scale)")
@@ -142,16 +144,10 @@ def render(R):
     conv_txt = []
     for j, lv in enumerate(levels):
         a = ax[0, j]
-        for i, name in enumerate(smoothers):
-            g = sm[sm["name"] == name]
-            a.plot(minutes(g["t_s"]), g["converged_initial_frac"], "s-", ms=3, color=color_of(name, i), label=name)
         f = s[np.isclose(s["aid_deg"], lv)]
-        for i, name in enumerate(filters):
-            g = f[f["name"] == name]
-            if len(g):
-                a.plot(minutes(g["t_s"]), g["converged_initial_frac"], "o--", ms=3, color=color_of(name, i), label=name)
-                t90 = _first_time(g, "converged_initial_frac", 0.9)
-                conv_txt.append(f"{name} ±{fmt(lv)}°: {pct(g['converged_initial_frac'].iloc[-1])} at the end" + (f", ≥90% from {fmt(t90)} s" if np.isfinite(t90) else ", never 90%"))
+        for _, name, g in _curves(a, sm, f, smoothers, filters, "converged_initial_frac"):
+            t90 = _first_time(g, "converged_initial_frac", 0.9)
+            conv_txt.append(f"{name} ±{fmt(lv)}°: {pct(g['converged_initial_frac'].iloc[-1])} at the end" + (f", ≥90% from {fmt(t90)} s" if np.isfinite(t90) else ", never 90%"))
         a.set_ylim(-0.03, 1.03)
         a.set_title(f"aid ±{fmt(lv)}°", fontsize=10)
         a.set_xlabel("time (min, log scale)")
