@@ -41,6 +41,11 @@ and text computed from the rows. Output in the output directory:
 - ``manifest.json``: the files written and the campaigns' run counts (files listed in a previous
   manifest and no longer produced are removed).
 
+Everything is rendered into a staging directory beside the output directory (``.NAME.rendering-PID-*``)
+and moved in, file by file with atomic renames and the manifest last, only once the whole report is
+rendered: a render that fails or is interrupted leaves the previous report untouched (and the runs it
+computed in the results store).
+
 Python API: ``render(name, size="full", executor="processes", results=None, out=None, jobs=None,
 scheduler=None) -> Rendered``. CLI: ``report_command(args)``.
 """
@@ -455,21 +460,45 @@ def _df_html(df: pd.DataFrame, floatfmt: str) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>"
 
 
-def _clean_previous(out: Path):
+def _publish(stage: Path, out: Path, files: list[str]):
+    """Move the rendered ``files`` from ``stage`` into ``out`` (each an atomic rename, the manifest last),
+    then remove the files of the previous render that this one no longer has."""
+    old = []
     man = out / "manifest.json"
-    if not man.is_file():
-        return
-    try:
-        old = json.loads(man.read_text())
-    except Exception:
-        return
-    for f in old.get("files", []):
+    if man.is_file():
+        try:
+            old = list(json.loads(man.read_text()).get("files", []))
+        except Exception:
+            old = []
+    for f in files + ["manifest.json"]:
+        os.replace(stage / f, out / f)
+    for f in set(old) - set(files) - {"manifest.json"}:
         p = out / f
         if p.parent == out and p.is_file():
             try:
                 p.unlink()
             except OSError:
                 pass
+
+
+def _remove_stale_stages(out: Path):
+    """Staging directories left by a render that was killed (its process is gone)."""
+    import shutil
+
+    for d in out.parent.glob(f".{out.name}.rendering-*"):
+        m = re.match(rf"\.{re.escape(out.name)}\.rendering-(\d+)-", d.name)
+        if not m or not d.is_dir():
+            continue
+        pid = int(m.group(1))
+        try:
+            os.kill(pid, 0)
+            alive = pid != os.getpid()
+        except ProcessLookupError:
+            alive = False
+        except PermissionError:
+            alive = True
+        if not alive:
+            shutil.rmtree(d, ignore_errors=True)
 
 
 def default_out(spec: ReportSpec, size: str) -> Path:
@@ -495,10 +524,23 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
     if out.exists() and not out.is_dir():
         raise ReportError(f"--out {out}: exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
-    _clean_previous(out)
+    # everything is rendered into a staging directory beside ``out`` and moved in at the end: a render that
+    # fails or is interrupted (hours into a campaign) leaves the previous report as it was
+    import shutil
+    import tempfile
+
+    _remove_stale_stages(out)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.rendering-{os.getpid()}-", dir=out.parent))
+    try:
+        return _render_into(spec, mod, size, executor, results, out, stage, jobs, scheduler, progress, t0)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float) -> Rendered:
     from .store import DEFAULT_RESULTS
 
-    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, out, progress)
+    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Mean of empty slice.*")
         warnings.filterwarnings("ignore", message=".*invalid value encountered.*")
@@ -506,8 +548,8 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
         warnings.filterwarnings("ignore", category=RuntimeWarning)
         mod.render(rep)
     wall = time.perf_counter() - t0
-    (out / "index.md").write_text(_markdown(rep, wall), encoding="utf-8")
-    (out / "index.html").write_text(_html(rep, wall), encoding="utf-8")
+    (stage / "index.md").write_text(_markdown(rep, wall), encoding="utf-8")
+    (stage / "index.html").write_text(_html(rep, wall), encoding="utf-8")
     files = rep.files + ["index.md", "index.html"]
     manifest = {
         "report": spec.name,
@@ -519,7 +561,8 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
         "wall_time_s": round(wall, 3),
         "machine": {"node": platform.node(), "cores": os.cpu_count()},
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    (stage / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    _publish(stage, out, files)
     return Rendered(out, files, list(rep.runs.values()), wall, out / "index.md", out / "index.html")
 
 

@@ -221,6 +221,50 @@ def test_cli_report_quick_from_a_spec_path(tmp_path, capsys):
     assert "0 run(s) computed" in capsys.readouterr().out
 
 
+def test_failed_render_leaves_the_previous_report(tmp_path, monkeypatch):
+    """A render that fails after its campaigns (or is interrupted) must not have removed the last good report;
+    a later good render replaces it and drops files the new one no longer has."""
+    import compare.reports_lib.summary as summary
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    out, res = tmp_path / "out", tmp_path / "res"
+    first = render(str(spec), size="quick", executor="serial", results=res, out=out)
+    before = {f: (out / f).read_bytes() for f in first.files + ["manifest.json"]}
+    (out / "stale.png").write_bytes(b"x")
+    man = json.loads((out / "manifest.json").read_text())
+    man["files"].append("stale.png")
+    (out / "manifest.json").write_text(json.dumps(man))
+    before["manifest.json"] = (out / "manifest.json").read_bytes()
+
+    real = summary.render
+
+    def broken(R):
+        real(R)
+        raise RuntimeError("renderer failed at the end")
+
+    monkeypatch.setattr(summary, "render", broken)
+    with pytest.raises(RuntimeError):
+        render(str(spec), size="quick", executor="serial", results=res, out=out)
+    assert {f: (out / f).read_bytes() for f in before} == before
+    assert not list(tmp_path.glob(".out.rendering-*"))  # the staging directory is gone
+
+    monkeypatch.setattr(summary, "render", real)
+    again = render(str(spec), size="quick", executor="serial", results=res, out=out)
+    assert not (out / "stale.png").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(again.files + ["manifest.json"])
+
+
+def test_stale_staging_directory_of_a_killed_render_is_removed(tmp_path):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    dead = tmp_path / ".out.rendering-999999999-abc"  # no such process
+    dead.mkdir()
+    (dead / "index.md").write_text("half")
+    render(str(spec), size="quick", executor="serial", results=tmp_path / "res", out=tmp_path / "out")
+    assert not dead.exists()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", REPORTS)
 def test_quick_render(tmp_path, name):
