@@ -129,6 +129,37 @@ def test_paper_table_matches_the_store(rendered):
     assert row["bias_remaining_pct"] == pytest.approx(float(np.nanmean(g["bias_remaining_pct"])), rel=1e-9)
 
 
+def test_paper_gross_error_table_matches_the_store(rendered):
+    r = rendered["paper"]["second"]
+    t = pd.read_csv(r.out / "gross_errors.csv")
+    df = load(rendered["_results"], "paper-planar-test")
+    for row in t[t["estimator"].str.startswith("planar-") & t["estimator"].isin(df["estimator"].unique())].itertuples():
+        g = df[(df["estimator"] == row.estimator) & np.isclose(df["gyro_sigma_deg_h"], row.gyro_sigma_deg_h) & (df["t_s"] == row.t_s)]
+        e = g["initial_heading_err_deg"].abs()
+        assert row.runs == len(g)
+        assert row.gross_errors == int((~(e <= np.maximum(10 * g["crlb_initial_heading_deg"], 1.0))).sum())
+
+
+def test_paper_gross_errors_counts_false_minima_only():
+    """10x the bound and 1 deg: a 50-deg error at a 0.1-deg bound and a lost run count, a 0.5-deg error
+    (below 1 deg) and a 2-deg error at a 0.5-deg bound (4 bounds) do not."""
+    from types import SimpleNamespace
+
+    from compare.reports_lib.paper import _gross
+
+    est = SimpleNamespace(label="spatial-1s-exact", params={"bin_s": 1.0, "compensation": "exact"})
+    df = pd.DataFrame(
+        {
+            "estimator": ["spatial-1s-exact"] * 4, "gyro_sigma_deg_h": [3.0] * 4, "t_s": [600.0] * 4, "seed_index": [0, 1, 2, 3],
+            "initial_heading_err_deg": [50.0, 0.5, -2.0, np.nan], "initial_heading_sigma_deg": [0.1, 0.1, 0.5, np.nan],
+            "crlb_initial_heading_deg": [0.1, 0.01, 0.5, 0.1],
+        }
+    )
+    R = SimpleNamespace(campaign=lambda cid: SimpleNamespace(estimators=[est], scenario={}), data=lambda cid: df)
+    g = _gross(R, ["c"]).iloc[0]
+    assert (g["runs"], g["gross_errors"], g["gross_rate"]) == (4, 2, 0.5)
+
+
 def test_baking_and_mixed_tables_match_the_store(rendered):
     res = rendered["_results"]
     a = pd.read_csv(rendered["baking"]["second"].out / "aiding.csv")

@@ -341,17 +341,81 @@ def _fig7(R, s, models):
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
+GROSS_FACTOR = 10.0  # a gross error: |initial-heading error| above this many bounds and above GROSS_MIN_DEG
+GROSS_MIN_DEG = 1.0
+
+
+def _gross(R, cids):
+    """Runs whose initial-heading error is far outside the bound (a false minimum, not noise), per
+    curve and evaluation time: how many, the worst error and the σ the estimator reported for it."""
+    cfg = _configs(R, cids)
+    rows = []
+    for cid in cids:
+        df = R.data(cid)
+        if not len(df):
+            continue
+        if "gyro_sigma_deg_h" not in df.columns:
+            df = df.assign(gyro_sigma_deg_h=float(R.campaign(cid).scenario.get("gyro_sigma_deg_h", np.nan)))
+        err = df["initial_heading_err_deg"].abs()
+        gross = ~(err <= np.maximum(GROSS_FACTOR * df["crlb_initial_heading_deg"], GROSS_MIN_DEG))  # NaN counts as gross
+        for (e, sg, t), g in df.assign(_gross=gross, _abs=err).groupby(["estimator", "gyro_sigma_deg_h", "t_s"]):
+            n = int(g["_gross"].sum())
+            w = g.loc[g["_abs"].fillna(np.inf).idxmax()]
+            rows.append(
+                {
+                    "model": cfg[e][0], "estimator": e, "bin_s": cfg[e][1], "compensation": cfg[e][2],
+                    "gyro_sigma_deg_h": float(sg), "t_s": float(t), "runs": len(g), "gross_errors": n,
+                    "gross_rate": n / len(g), "worst_err_deg": float(w["initial_heading_err_deg"]),
+                    "worst_sigma_deg": float(w["initial_heading_sigma_deg"]), "worst_seed_index": int(w["seed_index"]),
+                    "crlb_initial_deg": float(g["crlb_initial_heading_deg"].mean()),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _gross_section(R, cids):
+    g = _gross(R, cids)
+    if not len(g):
+        return
+    ex = g[g["compensation"] == "exact"]  # zeroth order sits at its integration limit by construction
+    end = ex[ex["t_s"] == ex.groupby("estimator")["t_s"].transform("max")]
+    bad_end = end[end["gross_errors"] > 0]
+    first = ex[ex["t_s"] == ex.groupby("estimator")["t_s"].transform("min")]
+    txt = (
+        f"A gross error is an initial-heading error above {fmt(GROSS_FACTOR)}× the bound and above {fmt(GROSS_MIN_DEG)}°: "
+        "a false minimum, not noise; every RMS above includes them. The text counts exact compensation only "
+        "(the table has all curves; zeroth order sits at its integration limit by construction). "
+    )
+    if len(bad_end):
+        txt += "At the end of the record: " + "; ".join(
+            f"{r.estimator}, σ = {fmt(r.gyro_sigma_deg_h)}°/h: {r.gross_errors} of {r.runs} (worst {fmt(r.worst_err_deg)}° "
+            f"with a reported σ of {fmt(r.worst_sigma_deg)}°, run {r.worst_seed_index})"
+            for r in bad_end.itertuples()
+        ) + f"; none in the other {len(end) - len(bad_end)} curves. "
+    else:
+        txt += f"None at the end of the record in any of the {len(end)} curves. "
+    worst_first = first.sort_values("gross_rate", ascending=False).head(3)
+    worst_first = worst_first[worst_first["gross_errors"] > 0]
+    if len(worst_first):
+        txt += f"Most at the first evaluation ({fmt(first['t_s'].min())} s): " + "; ".join(
+            f"{r.estimator}, σ = {fmt(r.gyro_sigma_deg_h)}°/h: {r.gross_errors} of {r.runs}" for r in worst_first.itertuples()
+        ) + "."
+    R.heading("Gross errors", 2)
+    R.table(g, "gross_errors", "Table 8 — gross errors per curve and evaluation time", txt, inline=False)
+
+
 # ---------------------------------------------------------------------------------------------------
 COLS = ["model", "estimator", "bin_s", "compensation", "gyro_sigma_deg_h", "t_s", "runs", "rms_initial_deg", "rms_initial_lo", "rms_initial_hi", "crlb_initial_deg", "efficiency_initial", "rms_heading_deg", "crlb_heading_deg", "bias_remaining_pct", "failure_rate", "wall_time_s"]
 
 
 def render(R):
     cids = list(R.spec.campaigns)
-    fewest = min(R.runs_per_point(c) for c in cids)
-    if fewest < 500:
+    below = {R.campaign(c).name: R.runs_per_point(c) for c in cids if R.runs_per_point(c) < 500}
+    if below:
         R.notes.append(
-            f"Runs per point are below the paper's 500 where the spec says so (fewest: {fewest}); the 95% bootstrap "
-            "intervals of every RMS show what that costs. 0.1-s bins, the costliest, have the fewest."
+            "Runs per point below the paper's 500 where the spec says so: "
+            + ", ".join(f"{name} {n}" for name, n in below.items())
+            + "; the 95% bootstrap intervals of every RMS show what that costs."
         )
     R.heading("Fig. 4 — trajectories and the bandwidth parameter", 2)
     _fig4(R)
@@ -376,3 +440,4 @@ def render(R):
     f7 = _fig7(R, s, models)
     if len(f7):
         R.table(f7[COLS], "fig7", "Table 7 — data of Fig. 7", inline=False)
+    _gross_section(R, cids)
