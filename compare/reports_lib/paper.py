@@ -30,16 +30,21 @@ def _configs(R, cids):
     return out
 
 
+def _campaign_rows(R, cids):
+    """Each non-empty campaign's rows, with the gyro σ as a column also where the spec fixes it."""
+    for cid in cids:
+        df = R.data(cid)
+        if len(df) and "gyro_sigma_deg_h" not in df.columns:
+            df = df.assign(gyro_sigma_deg_h=float(R.campaign(cid).scenario.get("gyro_sigma_deg_h", np.nan)))
+        if len(df):
+            yield df
+
+
 def _table(R, cids):
     """All campaigns' statistics per estimator × σ × t, with model, bin and compensation columns."""
     cfg = _configs(R, cids)
     parts = []
-    for cid in cids:
-        df = R.data(cid)
-        if not len(df):
-            continue
-        if "gyro_sigma_deg_h" not in df.columns:
-            df = df.assign(gyro_sigma_deg_h=float(R.campaign(cid).scenario.get("gyro_sigma_deg_h", np.nan)))
+    for df in _campaign_rows(R, cids):
         s = stats(df, ["estimator", "gyro_sigma_deg_h"])
         parts.append(s)
     s = pd.concat(parts, ignore_index=True)
@@ -350,12 +355,7 @@ def _gross(R, cids):
     curve and evaluation time: how many, the worst error and the σ the estimator reported for it."""
     cfg = _configs(R, cids)
     rows = []
-    for cid in cids:
-        df = R.data(cid)
-        if not len(df):
-            continue
-        if "gyro_sigma_deg_h" not in df.columns:
-            df = df.assign(gyro_sigma_deg_h=float(R.campaign(cid).scenario.get("gyro_sigma_deg_h", np.nan)))
+    for df in _campaign_rows(R, cids):
         err = df["initial_heading_err_deg"].abs()
         gross = ~(err <= np.maximum(GROSS_FACTOR * df["crlb_initial_heading_deg"], GROSS_MIN_DEG))  # NaN counts as gross
         for (e, sg, t), g in df.assign(_gross=gross, _abs=err).groupby(["estimator", "gyro_sigma_deg_h", "t_s"]):
