@@ -9,8 +9,8 @@ workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes the mmap threshold
 (scenario generation 55 ms on a worker against 23 ms in a plain process).
 
 ``tune()`` raises the mmap threshold to glibc's 64-bit maximum (32 MiB) and the trim threshold to
-1 GiB, once per process. Called by the CLI and by every campaign worker; a library user may call it.
-Memory is still returned to the OS when a process's free heap top exceeds 1 GiB, and arrays above
+64 MiB, once per process. Called by the CLI and by every campaign worker; a library user may call it.
+Memory is still returned to the OS when a process's free heap top exceeds 64 MiB, and arrays above
 32 MiB are still mmapped, so a campaign's peak memory stays flat (benchmarks/campaigns.py).
 """
 

@@ -63,7 +63,9 @@ import math
 import os
 import platform
 import re
+import shutil
 import sys
+import tempfile
 import time
 import tomllib
 import warnings
@@ -483,8 +485,6 @@ def _publish(stage: Path, out: Path, files: list[str]):
 
 def _remove_stale_stages(out: Path):
     """Staging directories left by a render that was killed (its process is gone)."""
-    import shutil
-
     for d in out.parent.glob(f".{out.name}.rendering-*"):
         m = re.match(rf"\.{re.escape(out.name)}\.rendering-(\d+)-", d.name)
         if not m or not d.is_dir():
@@ -526,9 +526,6 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
     out.mkdir(parents=True, exist_ok=True)
     # everything is rendered into a staging directory beside ``out`` and moved in at the end: a render that
     # fails or is interrupted (hours into a campaign) leaves the previous report as it was
-    import shutil
-    import tempfile
-
     _remove_stale_stages(out)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.rendering-{os.getpid()}-", dir=out.parent))
     try:

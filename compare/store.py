@@ -282,6 +282,7 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
     if not d.is_dir():
         return pd.DataFrame(columns=FIXED_COLUMNS)
     wanted = None if keys is None else set(keys)
+    merged: list[pa.Table] = []  # one table (one chunk) per MERGE_EVERY files
     tables: list[pa.Table] = []
     for p in sorted(d.glob(f"*{SUFFIX}")):
         key = p.name[: -len(SUFFIX)]
@@ -295,10 +296,12 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
             continue
         tables.append(t)
         if len(tables) >= MERGE_EVERY:
-            tables = [pa.concat_tables(tables, promote_options="permissive").combine_chunks()]
-    if not tables:
+            merged.append(pa.concat_tables(tables, promote_options="permissive").combine_chunks())
+            tables = []
+    merged += tables
+    if not merged:
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = pa.concat_tables(tables, promote_options="permissive").to_pandas()
+    df = pa.concat_tables(merged, promote_options="permissive").to_pandas()
     return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 

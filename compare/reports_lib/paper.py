@@ -34,10 +34,11 @@ def _campaign_rows(R, cids):
     """Each non-empty campaign's rows, with the gyro σ as a column also where the spec fixes it."""
     for cid in cids:
         df = R.data(cid)
-        if len(df) and "gyro_sigma_deg_h" not in df.columns:
+        if not len(df):
+            continue
+        if "gyro_sigma_deg_h" not in df.columns:
             df = df.assign(gyro_sigma_deg_h=float(R.campaign(cid).scenario.get("gyro_sigma_deg_h", np.nan)))
-        if len(df):
-            yield df
+        yield df
 
 
 def _table(R, cids):
