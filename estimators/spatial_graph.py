@@ -284,10 +284,12 @@ class SpatialFactors:
         dR = b.dR[k] @ _exp(b.J[k] @ (np.asarray(bias) - b.bias_hat))
         if self.compensation == "exact":
             return Rk @ dR
-        return _exp(-self.omega * b.dt[k]) @ Rk @ dR
+        # where the zeroth-order factor is zero: R_{k+1} = R_k·Exp(Log ΔR − Δt·R_kᵀ·ω_ie^n)
+        return Rk @ _exp(_log_m(dR[None])[0] - b.dt[k] * (np.asarray(Rk).T @ self.omega))
 
-    def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, values: gtsam.Values | None = None, k_start: int = 0, Rstart=None):
-        """Values for nodes k_start..k_end propagated from C0 (C_nb at node 0) or from Rstart at k_start."""
+    def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, values: gtsam.Values | None = None, k_start: int = 0, Rstart=None, accel_bias=None):
+        """Values for nodes k_start..k_end propagated from C0 (C_nb at node 0) or from Rstart at k_start;
+        gyro bias ``bias`` (rad/s), accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
         v = values if values is not None else gtsam.Values()
         Rk = self.from_nav(0, C0).matrix() if Rstart is None else np.asarray(Rstart)
         for k in range(k_start, k_end + 1):
@@ -298,7 +300,7 @@ class SpatialFactors:
         if not v.exists(B):
             v.insert(B, np.asarray(bias, dtype=float))
         if not v.exists(A):
-            v.insert(A, np.zeros(3))
+            v.insert(A, np.zeros(3) if accel_bias is None else np.asarray(accel_bias, dtype=float))
         return v
 
     def level_attitude(self, heading: float, k: int = 0) -> np.ndarray:
