@@ -145,6 +145,7 @@ _PARAM_CHECKS: dict[str, tuple[Any, str]] = {
     "compensation": (lambda v: v in ("exact", "zeroth"), "'exact' or 'zeroth'"),
     "model": (lambda v: v in ("auto", "spatial", "planar"), "'auto', 'spatial' or 'planar'"),
     "starts": (lambda v: _int(v) and 1 <= v <= 64, "an integer in [1, 64]"),
+    "heading_grid": (lambda v: _int(v) and 4 <= v <= 3600, "an integer in [4, 3600]"),
     "max_iterations": (lambda v: _int(v) and 1 <= v <= 100000, "an integer in [1, 100000]"),
     "window_s": (lambda v: v is None or (_num(v) and 0 < v <= 86400), "a window in (0, 86400] s"),
     "initial_heading_deg": (lambda v: v is None or (_num(v) and math.isfinite(v)), "a finite heading in degrees"),

@@ -10,9 +10,10 @@ block (replaced when the block completes), so each estimate uses all data so far
 
 Convergence from any initial heading: ISAM2 starts with heading 0. Gauss–Newton cannot leave the
 antipode of the true heading (the Earth-rate gradient vanishes there), so at checkpoints (every
-``check_every_s`` of data until the heading σ falls below ``settle_sigma_deg``) a coarse multi-start
-search (the one ``lm`` uses) runs on the data so far; if its heading disagrees with ISAM2's by more
-than 3σ the smoother is rebuilt from that solution. This is online: it uses only the data so far.
+``check_every_s`` of data, and before every estimate, until the heading σ falls below
+``settle_sigma_deg``) the global search ``lm`` uses runs on the data so far (``lm.global_start``); if
+its heading is more than 3σ from ISAM2's, or it fits the graph better, the smoother is rebuilt from
+that solution. This is online: it uses only the data so far.
 """
 
 from __future__ import annotations
@@ -21,14 +22,14 @@ import gtsam
 import numpy as np
 
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .lm import CoarseSearch, honest_sigma, node_at, spatial_noise
+from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
 from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
 
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.2"
+    version = "1.3"
     models = ("spatial",)
     online = True
     summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
@@ -42,7 +43,7 @@ class ISAM2Smoother(Estimator):
         relinearize_skip=10,
         check_every_s=60.0,
         settle_sigma_deg=5.0,
-        starts=4,
+        heading_grid=36,
         coarse_bin_s=10.0,
         extra_iterations=2,
     ):
@@ -52,7 +53,7 @@ class ISAM2Smoother(Estimator):
         self.relinearize_skip = relinearize_skip
         self.check_every_s = check_every_s
         self.settle_sigma_deg = settle_sigma_deg
-        self.starts = starts
+        self.heading_grid = heading_grid
         self.coarse_bin_s = coarse_bin_s
         self.extra_iterations = extra_iterations
 
@@ -63,10 +64,10 @@ class ISAM2Smoother(Estimator):
         p.relinearizeSkip = int(self.relinearize_skip)
         return gtsam.ISAM2(p)
 
-    def _rebuild(self, F: SpatialFactors, C0, bias, k_end: int) -> gtsam.ISAM2:
-        """A fresh ISAM2 holding all factors up to node k_end, linearised at the propagated C0, bias."""
+    def _rebuild(self, F: SpatialFactors, values: gtsam.Values, k_end: int, graph=None) -> gtsam.ISAM2:
+        """A fresh ISAM2 holding all factors up to node k_end (``graph``, built if not given), linearised at ``values``."""
         isam = self._new_isam()
-        isam.update(F.graph(k_end), F.initial_values(C0, bias, k_end))
+        isam.update(F.graph(k_end) if graph is None else graph, values)
         self._level_from, self._partial = k_end, None
         return isam
 
@@ -88,7 +89,7 @@ class ISAM2Smoother(Estimator):
         out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
         eval_nodes = [max(node_at(bins.node_time, te), 1) for te in problem.eval_times]
         first = max(min(2, bins.K), 1)  # start once two levelling factors exist
-        isam = self._rebuild(F, F.level_attitude(0.0), np.zeros(3), first)
+        isam = self._rebuild(F, F.initial_values(F.level_attitude(0.0), np.zeros(3), first), first)
         settled = False
         search = None
         next_check = bins.node_time[0] + self.check_every_s
@@ -124,6 +125,9 @@ class ISAM2Smoother(Estimator):
                 Rk = None
             while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
                 self._flush(F, isam, k + 1)
+                if not settled:  # never report a local minimum the global search would reject
+                    search = search or self._coarse()
+                    isam, settled = self._check(F, isam, search, k + 1)
                 self._report(out, F, isam, eval_nodes[ei])
                 Rk = None
                 ei += 1
@@ -131,18 +135,20 @@ class ISAM2Smoother(Estimator):
 
     def _coarse(self) -> CoarseSearch:
         if self._search is None:
-            self._search = CoarseSearch(*self._args, self.coarse_bin_s, self.starts)
+            self._search = CoarseSearch(*self._args, self.coarse_bin_s, self.heading_grid)
         return self._search
 
     def _check(self, F, isam, search, k_end):
-        """Compare with a global multi-start on the data so far; rebuild when it disagrees."""
+        """Compare with the global search on the data so far; rebuild from its solution when that is
+        more than 3σ away in heading or fits the graph better than ISAM2's estimate."""
         C0 = F.nav_attitude(0, isam.calculateEstimateRot3(R(0)))
         h, s = heading_with_sigma(C0, _cov(isam, R(0)))
-        Cg, bg, _ = search.best(F.bins.node_time[k_end])
-        hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
+        v = global_start(search, F, k_end)
+        hg = heading_with_sigma(F.nav_attitude(0, v.atRot3(R(0))), np.zeros((3, 3)))[0]
         d = abs(np.angle(np.exp(1j * (hg - h))))
-        if np.isfinite(s) and d > 3.0 * s:
-            isam = self._rebuild(F, Cg, bg, k_end)
+        g = F.graph(k_end)
+        if (np.isfinite(s) and d > 3.0 * s) or g.error(v) < g.error(isam.calculateEstimate()):
+            isam = self._rebuild(F, v, k_end, g)
             h, s = heading_with_sigma(F.nav_attitude(0, isam.calculateEstimateRot3(R(0))), _cov(isam, R(0)))
         return isam, bool(np.isfinite(s) and s < np.radians(self.settle_sigma_deg))
 

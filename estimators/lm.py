@@ -8,14 +8,19 @@ Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse di
 (``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
 prediction of eq. 14 or the exact one (DESIGN.md).
 
-Rotations make the cost non-convex, so the heading is found globally: a multi-start from ``starts``
-headings evenly spread on the circle is solved on a coarse graph (bins of ``coarse_bin_s``, exact
-compensation), and the best start seeds the full-resolution solve. A batch estimator solves on the
-data up to each evaluation time; each solve after the first is also warm-started from the last one,
-and once the heading 1σ is below ``settle_sigma_deg`` the warm start alone is used.
+Rotations make the cost non-convex and, at low noise, badly scaled (gyro-factor Hessian entries ~1e11
+against ~1 for heading), so no full-graph optimiser is started far from the minimum. The heading is
+found globally on the rigid reduction (``rigid.RigidProblem``: gyro integration taken as exact, only
+C_nb(t0) and the biases free), profiled over ``heading_grid`` headings on a coarse exact graph (bins of
+``coarse_bin_s``), refined on the full-resolution graph, and the full graph is solved from there with
+Marquardt-scaled damping. A batch estimator solves on the data up to each evaluation time; each solve
+after the first is also started from the rigid minimum nearest the last solve, and once the heading
+1σ is below ``settle_sigma_deg`` that warm start alone is used. ``starts`` is the planar multi-start.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import gtsam
 import numpy as np
@@ -26,6 +31,7 @@ from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_si
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
 from .preintegration import preintegrate
+from .rigid import RigidProblem
 from .spatial_graph import A, B, R, SpatialFactors
 
 
@@ -34,6 +40,10 @@ def lm_params(max_iterations: int) -> gtsam.LevenbergMarquardtParams:
     p.setMaxIterations(int(max_iterations))
     p.setRelativeErrorTol(1e-9)
     p.setAbsoluteErrorTol(1e-9)
+    # Marquardt scaling: damping λ·diag(H). With gtsam's default λ·I (λ ≤ 1e5) against Hessian entries
+    # up to ~1e11 (the gyro factors of a tactical grade), a step that raises the cost cannot be shortened
+    # and the optimiser stops where it started.
+    p.setDiagonalDamping(True)
     return p
 
 
@@ -74,14 +84,27 @@ def honest_sigma(search: "CoarseSearch", t_end: float, psi0: float, s0: float) -
     return UNIFORM_SIGMA if s > np.radians(UNIFORM_ABOVE_DEG) else s
 
 
-class CoarseSearch:
-    """Global heading search: multi-start LM on a coarse exact graph (bins of ``coarse_bin_s``).
+class Start(NamedTuple):
+    """A global start for a full-graph solve: C_nb at t0, gyro bias (rad/s), accelerometer bias (m/s²)
+    and the cost (½Σr², as gtsam's ``graph.error``) at which the coarse search found them."""
 
-    The coarse bins are preintegrated once; ``best(t_end)`` solves on the data up to t_end from
-    ``starts`` headings evenly spread on the circle and returns (C_nb at t0, gyro bias, cost).
+    C0: np.ndarray
+    bias: np.ndarray
+    accel_bias: np.ndarray
+    cost: float
+
+
+class CoarseSearch:
+    """Global heading search on a coarse exact graph (bins of ``coarse_bin_s``), by its rigid reduction.
+
+    The coarse bins are preintegrated once. ``best(t_end)`` profiles the data up to t_end over a grid of
+    ``grid`` headings with ``rigid.RigidProblem`` (gyro integration taken as exact: only C_nb(t0) and the
+    biases are free) and returns the global minimum as a ``Start``. A full-graph optimiser started
+    anywhere else may stop in a false minimum or, at low noise, not move at all (the gyro factors'
+    Hessian is ~1e11 against ~1 for heading).
     """
 
-    def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, starts=4, max_iterations=50):
+    def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, grid=36):
         N, vrw = spatial_noise(sensor)
         # bins short enough that the bias prior turns them by ≤ 0.01 rad: the bias correction of a
         # preintegral is first order, and a consumer gyro's bias (~1°/s) would ruin a 10-s bin
@@ -89,25 +112,39 @@ class CoarseSearch:
         cb = min(coarse_bin_s, max(record.duration / 4.0, 0.01), max(0.01 / sb, 1.0) if sb > 0 else np.inf)
         self.bins = preintegrate(record, cb, gyro_noise_density=N, accel_noise_density=vrw)
         self.F = SpatialFactors(self.bins, latitude, sensor, "exact")
-        self.starts = starts
-        self.max_iterations = max_iterations
+        self.grid = int(grid)
+        self._found: dict[int, tuple] = {}
+
+    def _rigid(self, t_end: float):
+        """(k_end, RigidProblem, rigid search result) for the data up to t_end, cached per node."""
+        k_end = max(node_at(self.bins.node_time, t_end), 1)
+        if k_end not in self._found:
+            rp = RigidProblem(self.F, k_end)
+            self._found[k_end] = (rp, rp.search(self.F.level_attitude(0.0), self.grid))
+        return (k_end, *self._found[k_end])
+
+    def best(self, t_end: float) -> Start:
+        _, _, (R0, b, a, cost, _, _) = self._rigid(t_end)
+        return Start(R0, b, a, cost)
 
     def profile_sigma(self, t_end: float, psi_map: float, n: int = 12) -> float:
         """RMS deviation of the initial heading from ``psi_map`` under the profile posterior.
 
         For a weakly observable heading the Gaussian (Laplace) σ is far too small: the posterior is
         not Gaussian on the circle. Here heading is pinned on a grid of ``n`` values by a tight factor,
-        everything else optimised (coarse graph), and p(ψ) ∝ exp(−cost(ψ)).
+        everything else optimised on the coarse graph — started from the rigid solution at that heading,
+        so that each pinned solve is at its own minimum — and p(ψ) ∝ exp(−cost(ψ)).
         """
         F = self.F
-        k_end = max(node_at(self.bins.node_time, t_end), 1)
+        k_end, rp, _ = self._rigid(t_end)
         g = F.graph(k_end)
         grid = psi_map + np.linspace(-np.pi, np.pi, n, endpoint=False)
         costs = []
         for psi in grid:
+            R0, b, a, _ = rp.solve(F.level_attitude(psi), heading_free=False, iterations=10)
             gp = gtsam.NonlinearFactorGraph(g)
-            gp.add(heading_factor(R(0), psi, 1e-3))
-            v0 = F.initial_values(F.level_attitude(psi), np.zeros(3), k_end)
+            gp.add(heading_factor(R(0), heading_from_matrix(R0), 1e-3))
+            v0 = F.initial_values(R0, b, k_end, accel_bias=a)
             res = gtsam.LevenbergMarquardtOptimizer(gp, v0, lm_params(20)).optimize()
             costs.append(g.error(res))
         c = np.asarray(costs)
@@ -116,31 +153,27 @@ class CoarseSearch:
         d = np.angle(np.exp(1j * (grid - psi_map)))
         return float(np.sqrt(np.sum(p * d**2)))
 
-    def best(self, t_end: float):
-        F = self.F
-        k_end = max(node_at(self.bins.node_time, t_end), 1)
-        g = F.graph(k_end)
-        best = None
-        for psi in np.linspace(-np.pi, np.pi, self.starts, endpoint=False):
-            v0 = F.initial_values(F.level_attitude(psi), np.zeros(3), k_end)
-            res = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
-            err = g.error(res)
-            if best is None or err < best[2]:
-                best = (F.nav_attitude(0, res.atRot3(R(0))), np.asarray(res.atVector(B)), err)
-        return best
+
+def global_start(search: CoarseSearch, F: SpatialFactors, k_end: int) -> gtsam.Values:
+    """Values for nodes 0..k_end of ``F`` from the coarse search's global minimum, refined to the
+    rigid minimum of ``F`` itself (its bins, its compensation)."""
+    st = search.best(F.bins.node_time[k_end])
+    C0, b, a, _ = RigidProblem(F, k_end).solve(st.C0, st.bias, st.accel_bias)
+    return F.initial_values(C0, b, k_end, accel_bias=a)
 
 
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.2"
+    version = "1.3"
     models = ("spatial", "planar")
-    summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), multi-start"
+    summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), global heading search"
 
-    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):
+    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, heading_grid=36, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):
         self.model = model
         self.compensation = compensation
         self.bin_s = bin_s
         self.starts = starts
+        self.heading_grid = heading_grid
         self.coarse_bin_s = coarse_bin_s
         self.max_iterations = max_iterations
         self.settle_sigma_deg = settle_sigma_deg
@@ -154,35 +187,27 @@ class LevenbergMarquardt(Estimator):
         F = SpatialFactors(bins, lat, sensor, self.compensation)
         out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
         search = None
-        prev = None  # (values, k_end) of the last solve
+        prev = None  # values of the last solve
         settled = False
         for te in problem.eval_times:
             k_end = max(node_at(bins.node_time, te), 1)
             g = F.graph(k_end)
             candidates = []
             if not settled:
-                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
-                C0, bias, _ = search.best(bins.node_time[k_end])
-                candidates.append(F.initial_values(C0, bias, k_end))
-            if prev is not None:
-                pv, pk = prev
-                v = gtsam.Values()
-                for k in range(pk + 1):
-                    v.insert(R(k), pv.atRot3(R(k)))
-                pb = np.asarray(pv.atVector(B))
-                v.insert(B, pb)
-                v.insert(A, pv.atVector(A))
-                F.initial_values(None, pb, k_end, values=v, k_start=pk, Rstart=pv.atRot3(R(pk)).matrix())
-                candidates.append(v)
+                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
+                candidates.append(global_start(search, F, k_end))
+            if prev is not None:  # the rigid minimum nearest the last solve
+                C0, b, a, _ = RigidProblem(F, k_end).solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A))
+                candidates.append(F.initial_values(C0, b, k_end, accel_bias=a))
             best, best_err = None, np.inf
             for v0 in candidates:
                 res = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
                 err = g.error(res)
                 if err < best_err:
                     best, best_err = res, err
-            prev = (best, k_end)
+            prev = best
             if search is None and not settled:
-                search = CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.starts)
+                search = CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
             s0 = self._report(out, F, g, best, k_end, search)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))
         return out.build()

@@ -1,9 +1,12 @@
-"""The multi-start of the smoothers (estimators.lm.CoarseSearch, shared by lm and isam2) must optimise from
-its starts. Known defect, kept visible until fixed: gtsam's default Levenberg–Marquardt damping (λ·I with
-λ ≤ 1e5) is negligible against the Hessian of a low-noise tactical problem (entries up to ~1e11), every trial
-step raises the cost and the optimiser returns its start after 0 iterations — even a start at the true
-heading. Marquardt scaling (``LevenbergMarquardtParams.setDiagonalDamping(True)``) or a larger
-``lambdaUpperBound`` lets it move. Fixing it changes lm's and isam2's numbers (versions, reports)."""
+"""The global start of the smoothers (estimators.rigid, estimators.lm.CoarseSearch, shared by lm and isam2).
+
+At low noise a full-graph Levenberg–Marquardt cannot find heading from an arbitrary start: the gyro factors'
+Hessian (~1e11) dwarfs heading's (~1) and gtsam's default λ·I damping (λ ≤ 1e5) cannot shorten a step, so
+it returns its start. The rigid reduction (gyro integration taken as exact: C_nb(t0) and the biases free)
+is searched globally instead and the full graph is started at its minimum. These tests pin what that
+reduction must be: the same cost as the gtsam graph, derivatives equal to finite differences, a global
+heading within a few bound σ of the truth, and a start from which the full MAP is a few iterations away.
+"""
 
 from __future__ import annotations
 
@@ -11,21 +14,106 @@ import gtsam
 import numpy as np
 import pytest
 
-from estimators.lm import CoarseSearch, lm_params, node_at
+from estimators.lm import CoarseSearch, global_start, lm_params, node_at, spatial_noise
+from estimators.preintegration import preintegrate
+from estimators.rigid import RigidProblem, prefix_products
+from estimators.spatial_graph import A, B, R, SpatialFactors, _exp_m
 from scenarios import ScenarioSpec, generate
+from scenarios.crlb import heading_bound
+from scenarios.earth import heading_from_matrix
 
 
-@pytest.mark.xfail(strict=True, reason="lm_params: gtsam's default LM damping cannot shorten the step (see module docstring)")
-def test_coarse_search_optimises_from_the_true_heading_at_low_noise():
-    spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=60, rate_hz=100, grade="tactical", gyro_axes="xyz", gyro_sigma_deg_h=0.3, heading_deg=0.0)
+@pytest.fixture(scope="module")
+def low_noise():
+    spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=120, rate_hz=100, grade="tactical", gyro_axes="xyz", gyro_sigma_deg_h=0.3, heading_deg=0.0)
     rec, truth = generate(spec, 1)
-    search = CoarseSearch(rec, truth.latitude, truth.sensor, 10.0, 4)
-    k = max(node_at(search.bins.node_time, 30.0), 1)
-    g = search.F.graph(k)
-    v0 = search.F.initial_values(search.F.level_attitude(0.0), np.zeros(3), k)
-    opt = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(50))
+    N, vrw = spatial_noise(truth.sensor)
+    bins = preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=vrw)
+    return rec, truth, bins
+
+
+def _wrap(x):
+    return np.angle(np.exp(1j * x))
+
+
+def test_prefix_products_equal_the_sequential_product():
+    rng = np.random.default_rng(3)
+    A_ = _exp_m(rng.normal(scale=0.5, size=(37, 3)))
+    Q = prefix_products(A_)
+    ref = np.eye(3)
+    for k in range(A_.shape[0] + 1):
+        np.testing.assert_allclose(Q[k], ref, atol=1e-12)
+        if k < A_.shape[0]:
+            ref = ref @ A_[k]
+
+
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_rigid_cost_is_the_graph_error_on_the_chain(low_noise, compensation):
+    """On the propagated chain every gyro factor is zero, so ½Σr² must equal gtsam's graph.error."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
+    k = node_at(bins.node_time, 60.0)
+    rp = RigidProblem(F, k)
+    C0 = F.level_attitude(0.3)
+    b, a = np.array([2e-6, -1e-6, 3e-6]), np.array([1e-3, -2e-3, 5e-4])
+    g = F.graph(k)
+    assert rp.cost(C0, b, a) == pytest.approx(g.error(F.initial_values(C0, b, k, accel_bias=a)), rel=1e-9)
+
+
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_rigid_jacobian_matches_central_differences(low_noise, compensation):
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
+    rp = RigidProblem(F, node_at(bins.node_time, 60.0))
+    C0, b, a = F.level_attitude(0.3), np.array([2e-6, -1e-6, 3e-6]), np.array([1e-3, -2e-3, 5e-4])
+    r, H = rp.residuals(C0, b, a)
+    steps = [1e-6] * 3 + [1e-8] * 3 + [1e-5] * 3
+    for i, h in enumerate(steps):
+        d = np.zeros(9)
+        d[i] = h
+
+        def at(s):
+            return rp.residuals(_exp_m(s * d[None, 0:3])[0] @ C0, b + s * d[3:6], a + s * d[6:9], jacobian=False)
+
+        fd = (at(1.0) - at(-1.0)) / (2 * h)
+        # forward differences (zeroth) carry an O(h) error; analytic (exact) agrees to roundoff
+        tol = 1e-3 if compensation == "zeroth" else 1e-6
+        assert np.linalg.norm(H[:, i] - fd) <= tol * np.linalg.norm(fd) + 1e-9, i
+
+
+def test_search_finds_heading_from_the_whole_circle_at_low_noise(low_noise):
+    """The global minimum is within 3 bound σ of the truth at 30, 60 and 120 s (the full-graph LM from
+    a start at the truth itself made 0 iterations at these noise levels)."""
+    rec, truth, _ = low_noise
+    search = CoarseSearch(rec, truth.latitude, truth.sensor, 10.0, 36)
+    times = np.array([30.0, 60.0, 120.0 - 1e-6])
+    bound = heading_bound(truth, eval_times=times, bin_s=10.0).initial
+    for te, sb in zip(times, bound):
+        st = search.best(te)
+        err = abs(_wrap(heading_from_matrix(st.C0) - truth.heading0))
+        assert err < 3.0 * sb + np.radians(0.05), (te, np.degrees(err), np.degrees(sb))
+
+
+def test_full_graph_converges_in_few_iterations_from_the_global_start(low_noise):
+    """From the global start the full 1-s graph is a few LM iterations from its minimum, and that minimum
+    is the one reached from the true attitude and biases (the MAP, not a local stop): no higher cost, the
+    same heading to a tenth of the bound σ (from the truth LM needs hundreds of iterations along the flat
+    heading direction and stops a few hundredths of a degree short)."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, "exact")
+    search = CoarseSearch(rec, truth.latitude, truth.sensor)
+    k = node_at(bins.node_time, 60.0)
+    g = F.graph(k)
+    v0 = global_start(search, F, k)
+    opt = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(200))
     res = opt.optimize()
-    # the start is the true heading with zero bias: the minimum is near and much lower (cost 344 -> < 2
-    # with Marquardt scaling on this record)
-    assert opt.iterations() > 0
-    assert g.error(res) < 0.1 * g.error(v0)
+    assert 0 < opt.iterations() <= 10
+    C_true = truth.attitude()[0].as_matrix()
+    vt = F.initial_values(C_true, truth.gyro_bias, k, accel_bias=truth.accel_bias)
+    ref = gtsam.LevenbergMarquardtOptimizer(g, vt, lm_params(5000)).optimize()
+    assert g.error(res) <= g.error(ref) * (1 + 1e-6)
+    h = heading_from_matrix(F.nav_attitude(0, res.atRot3(R(0))))
+    h_ref = heading_from_matrix(F.nav_attitude(0, ref.atRot3(R(0))))
+    sb = heading_bound(truth, eval_times=[bins.node_time[k]]).initial[0]
+    assert abs(_wrap(h - h_ref)) < 0.1 * sb
+    assert res.exists(A) and res.exists(B)
