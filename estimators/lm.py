@@ -192,22 +192,20 @@ class LevenbergMarquardt(Estimator):
         for te in problem.eval_times:
             k_end = max(node_at(bins.node_time, te), 1)
             g = F.graph(k_end)
+            # rigid minima (C_nb(t0), b_g, b_a, cost): the global one while unsettled, the one nearest the
+            # last solve; the full graph is solved from the lower (their costs are on the same problem)
+            rp = RigidProblem(F, k_end)
             candidates = []
             if not settled:
                 search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
-                candidates.append(global_start(search, F, k_end))
-            if prev is not None:  # the rigid minimum nearest the last solve
-                C0, b, a, _ = RigidProblem(F, k_end).solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A))
-                candidates.append(F.initial_values(C0, b, k_end, accel_bias=a))
-            best, best_err = None, np.inf
-            for v0 in candidates:
-                res = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
-                err = g.error(res)
-                if err < best_err:
-                    best, best_err = res, err
+                st = search.best(bins.node_time[k_end])
+                candidates.append(rp.solve(st.C0, st.bias, st.accel_bias))
+            if prev is not None:
+                candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
+            C0, b, a, _ = min(candidates, key=lambda c: c[3])
+            v0 = F.initial_values(C0, b, k_end, accel_bias=a)
+            best = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
             prev = best
-            if search is None and not settled:
-                search = CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
             s0 = self._report(out, F, g, best, k_end, search)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))
         return out.build()

@@ -8,8 +8,8 @@ and the gyro bias, the chain on which every gyro factor is zero — exact compen
 Q_k the product of the bias-corrected preintegrals (graph frame: navigation frame frozen at t0);
 zeroth order R_{k+1} = R_k·Exp(Log ΔR_k(b_g) − Δt_k·R_kᵀ·ω_ie^n) (navigation frame). What is left is a
 9-parameter least squares — R_0, b_g, b_a — over the levelling residuals and the two bias priors,
-solved here by Gauss–Newton, vectorised over the bins (exact: analytic Jacobians; zeroth: a
-sequential chain, one step per bin, with forward-difference Jacobians). Its minimum differs from the
+solved here by Gauss–Newton, vectorised over the bins (exact: analytic Jacobians; zeroth: the chain
+by vectorised sweeps, forward-difference Jacobians). Its minimum differs from the
 full MAP only by the gyro noise the nodes absorb, so the full graph started there converges in a few
 iterations. At node 0 both graph frames are the navigation frame: R_0 is C_nb(t0).
 
@@ -51,6 +51,7 @@ class RigidProblem:
         self.dR, self.J = b.dR[:n], b.J[:n]
         self.b_hat = b.bias_hat
         self.omega_dt = b.dt[:n, None] * F.omega  # zeroth: Earth rate over each bin, navigation frame
+        self.P = _exp_m(-np.outer(b.node_time[:n] - b.node_time[0], F.omega))  # navigation frame's turn since t0
         self.h_bias = 1e-7 / max(float(b.node_time[n] - b.node_time[0]), 1e-3)  # finite-difference steps
         w = 1.0 / L.sigma[:n]
         self.gP = (L.g[:n] * w)[:, None, None] * L.P[:n]  # (n, 2, 3), whitened
@@ -73,15 +74,24 @@ class RigidProblem:
         Jc[1:] = np.swapaxes(Q[1 : self.n], 1, 2) @ S[:-1]
         return Q[: self.n], Jc
 
-    def chain_zeroth(self, R0: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    def chain_zeroth(self, R0: np.ndarray, bias: np.ndarray, tol: float = 1e-13, max_sweeps: int = 30) -> np.ndarray:
         """Node attitudes R_0..R_{n−1} at which every zeroth-order gyro factor is zero:
-        R_{k+1} = R_k·Exp(φ_k), φ_k = Log(ΔR_k·Exp(J_k δb)) − Δt_k·R_kᵀ·ω_ie^n (sequential in k)."""
+        R_{k+1} = R_k·Exp(φ_k), φ_k = Log(ΔR_k·Exp(J_k δb)) − Δt_k·R_kᵀ·ω_ie^n.
+
+        Sequential in k, solved by sweeps instead: with the Earth-rate terms frozen at the last sweep's
+        R_k the chain is a prefix product (vectorised); started from the navigation frame turning
+        exactly, Exp(−ω t_k)·R_0·Q_k, each sweep shrinks the error by ~|ω|·t (≤ 0.05 over 10 min).
+        """
         theta = _log_m(self.dR @ _exp_m(self.J @ (np.asarray(bias) - self.b_hat)))
-        Rs = np.empty((self.n, 3, 3))
-        Rk = np.asarray(R0, dtype=float)
-        for k in range(self.n):  # one step per bin (not per sample): 3×3 products
-            Rs[k] = Rk
-            Rk = Rk @ _exp_m((theta[k] - Rk.T @ self.omega_dt[k])[None])[0]
+        R0 = np.asarray(R0, dtype=float)
+        Rs = self.P @ R0 @ prefix_products(_exp_m(theta))[: self.n]
+        for _ in range(max_sweeps):
+            phi = theta - np.einsum("kji,kj->ki", Rs, self.omega_dt)
+            new = R0 @ prefix_products(_exp_m(phi))[: self.n]
+            done = np.max(np.abs(new - Rs)) < tol
+            Rs = new
+            if done:
+                break
         return Rs
 
     def _levelling(self, Rk, bias, accel_bias):
@@ -95,19 +105,19 @@ class RigidProblem:
 
     def residuals(self, R0: np.ndarray, bias: np.ndarray, accel_bias: np.ndarray, jacobian: bool = True):
         """Whitened residuals r (2n + 6,) and, if asked, ∂r/∂(δ, δb_g, δb_a) (2n + 6, 9), δ a rotation
-        of R_0 in the navigation frame (R_0 → Exp(δ)·R_0). Exact compensation: analytic; zeroth:
-        the δ and δb_g columns by forward differences through the sequential chain."""
+        of R_0 in the navigation frame (R_0 → Exp(δ)·R_0). Exact compensation: analytic; zeroth: the
+        δ and δb_g columns by forward differences through the chain (an approximate Jacobian would
+        move Gauss–Newton's fixed point off the minimum along the flat heading direction)."""
         bias = np.asarray(bias, dtype=float)
         if self.zeroth:
-            r, _, _ = self._levelling(self.chain_zeroth(R0, bias), bias, accel_bias)
+            r = self._levelling(self.chain_zeroth(R0, bias), bias, accel_bias)[0]
             if not jacobian:
                 return r
             H = np.zeros((r.size, 9))
-            for i in range(3):
+            for i in range(3):  # forward differences: the chain's Earth-rate terms depend on R_k
                 d = np.zeros(3)
                 d[i] = 1e-7
-                R1 = _exp_m(d[None])[0] @ R0
-                H[:, i] = (self._levelling(self.chain_zeroth(R1, bias), bias, accel_bias)[0] - r) / 1e-7
+                H[:, i] = (self._levelling(self.chain_zeroth(_exp_m(d[None])[0] @ R0, bias), bias, accel_bias)[0] - r) / 1e-7
                 b1 = bias.copy()
                 b1[i] += self.h_bias
                 H[:, 3 + i] = (self._levelling(self.chain_zeroth(R0, b1), b1, accel_bias)[0] - r) / self.h_bias

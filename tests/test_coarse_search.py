@@ -47,6 +47,18 @@ def test_prefix_products_equal_the_sequential_product():
             ref = ref @ A_[k]
 
 
+def test_zeroth_chain_sweeps_equal_the_sequential_recursion(low_noise):
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth")
+    rp = RigidProblem(F, bins.K)
+    C0, b = F.level_attitude(1.0), np.array([1e-5, -2e-5, 3e-5])
+    Rk, ref = C0, []
+    for k in range(bins.K):  # F.step is the per-bin zeroth-order step that zeroes the factor
+        ref.append(Rk)
+        Rk = F.step(k, Rk, b)
+    np.testing.assert_allclose(rp.chain_zeroth(C0, b), np.array(ref), atol=1e-12)
+
+
 @pytest.mark.parametrize("compensation", ["exact", "zeroth"])
 def test_rigid_cost_is_the_graph_error_on_the_chain(low_noise, compensation):
     """On the propagated chain every gyro factor is zero, so ½Σr² must equal gtsam's graph.error."""
