@@ -44,6 +44,10 @@ def lm_params(max_iterations: int) -> gtsam.LevenbergMarquardtParams:
     # up to ~1e11 (the gyro factors of a tactical grade), a step that raises the cost cannot be shortened
     # and the optimiser stops where it started.
     p.setDiagonalDamping(True)
+    # QR, not Cholesky: the information spans ~1e-1 (heading) to ~1e13 (a navigation-grade gyro's bins);
+    # the normal equations square that condition number and the steps lose their accuracy — 100
+    # iterations short of the minimum on a nav-grade heading gyro, where QR takes ~10
+    p.setLinearSolverType("MULTIFRONTAL_QR")
     return p
 
 
