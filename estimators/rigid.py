@@ -9,9 +9,10 @@ Q_k the product of the bias-corrected preintegrals (graph frame: navigation fram
 zeroth order R_{k+1} = R_k·Exp(Log ΔR_k(b_g) − Δt_k·R_kᵀ·ω_ie^n) (navigation frame). What is left is a
 9-parameter least squares — R_0, b_g, b_a — over the levelling residuals and the two bias priors,
 solved here by Gauss–Newton, vectorised over the bins (exact: analytic Jacobians; zeroth: the chain
-by vectorised sweeps, forward-difference Jacobians). Its minimum differs from the
-full MAP only by the gyro noise the nodes absorb, so the full graph started there converges in a few
-iterations. At node 0 both graph frames are the navigation frame: R_0 is C_nb(t0).
+by vectorised sweeps, forward-difference Jacobians). Its minimum differs from the full MAP only by
+the gyro noise the nodes absorb, so the full graph started there converges in a few iterations (3 on a
+tactical triad; ~10 with MEMS roll/pitch gyros, whose noise the nodes absorb much of, given QR steps).
+At node 0 both graph frames are the navigation frame: R_0 is C_nb(t0).
 
 The heading is found globally by profiling: on a grid of headings the other 8 parameters are solved
 (nearly linear: tilt, biases), the lowest grid point is refined with heading free.
