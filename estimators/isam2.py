@@ -24,6 +24,7 @@ import numpy as np
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
+from .rigid import RigidProblem
 from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
 
 
@@ -93,6 +94,7 @@ class ISAM2Smoother(Estimator):
         settled = False
         search = None
         next_check = bins.node_time[0] + self.check_every_s
+        checked_at = -1  # node of the last global check
         ei = 0
         self._search = None
         self._args = (rec, lat, sensor)
@@ -122,12 +124,13 @@ class ISAM2Smoother(Estimator):
                 search = search or self._coarse()
                 self._flush(F, isam, k + 1)
                 isam, settled = self._check(F, isam, search, k + 1)
-                Rk = None
+                checked_at, Rk = k + 1, None
             while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
                 self._flush(F, isam, k + 1)
-                if not settled:  # never report a local minimum the global search would reject
+                if not settled and checked_at != k + 1:  # never report a local minimum the global search would reject
                     search = search or self._coarse()
                     isam, settled = self._check(F, isam, search, k + 1)
+                    checked_at = k + 1
                 self._report(out, F, isam, eval_nodes[ei])
                 Rk = None
                 ei += 1
@@ -143,8 +146,9 @@ class ISAM2Smoother(Estimator):
         more than 3σ away in heading or fits the graph better than ISAM2's estimate."""
         C0 = F.nav_attitude(0, isam.calculateEstimateRot3(R(0)))
         h, s = heading_with_sigma(C0, _cov(isam, R(0)))
-        v = global_start(search, F, k_end)
-        hg = heading_with_sigma(F.nav_attitude(0, v.atRot3(R(0))), np.zeros((3, 3)))[0]
+        Cg, bg, ag, _ = global_start(search, RigidProblem(F, k_end), F.bins.node_time[k_end])
+        v = F.initial_values(Cg, bg, k_end, accel_bias=ag)
+        hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
         d = abs(np.angle(np.exp(1j * (hg - h))))
         g = F.graph(k_end)
         if (np.isfinite(s) and d > 3.0 * s) or g.error(v) < g.error(isam.calculateEstimate()):

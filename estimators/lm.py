@@ -158,12 +158,11 @@ class CoarseSearch:
         return float(np.sqrt(np.sum(p * d**2)))
 
 
-def global_start(search: CoarseSearch, F: SpatialFactors, k_end: int) -> gtsam.Values:
-    """Values for nodes 0..k_end of ``F`` from the coarse search's global minimum, refined to the
-    rigid minimum of ``F`` itself (its bins, its compensation)."""
-    st = search.best(F.bins.node_time[k_end])
-    C0, b, a, _ = RigidProblem(F, k_end).solve(st.C0, st.bias, st.accel_bias)
-    return F.initial_values(C0, b, k_end, accel_bias=a)
+def global_start(search: CoarseSearch, rp: RigidProblem, t_end: float):
+    """The coarse search's global minimum on the data up to t_end, refined to the rigid minimum of
+    ``rp`` (the estimator's own bins and compensation): (C_nb at t0, b_g, b_a, cost)."""
+    st = search.best(t_end)
+    return rp.solve(st.C0, st.bias, st.accel_bias)
 
 
 class LevenbergMarquardt(Estimator):
@@ -202,8 +201,7 @@ class LevenbergMarquardt(Estimator):
             candidates = []
             if not settled:
                 search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
-                st = search.best(bins.node_time[k_end])
-                candidates.append(rp.solve(st.C0, st.bias, st.accel_bias))
+                candidates.append(global_start(search, rp, bins.node_time[k_end]))
             if prev is not None:
                 candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
             C0, b, a, _ = min(candidates, key=lambda c: c[3])

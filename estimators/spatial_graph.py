@@ -287,20 +287,17 @@ class SpatialFactors:
         # where the zeroth-order factor is zero: R_{k+1} = R_k·Exp(Log ΔR − Δt·R_kᵀ·ω_ie^n)
         return Rk @ _exp(_log_m(dR[None])[0] - b.dt[k] * (np.asarray(Rk).T @ self.omega))
 
-    def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, values: gtsam.Values | None = None, k_start: int = 0, Rstart=None, accel_bias=None):
-        """Values for nodes k_start..k_end propagated from C0 (C_nb at node 0) or from Rstart at k_start;
-        gyro bias ``bias`` (rad/s), accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
-        v = values if values is not None else gtsam.Values()
-        Rk = self.from_nav(0, C0).matrix() if Rstart is None else np.asarray(Rstart)
-        for k in range(k_start, k_end + 1):
-            if not v.exists(R(k)):
-                v.insert(R(k), gtsam.Rot3(Rk))
+    def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, accel_bias=None) -> gtsam.Values:
+        """Values for nodes 0..k_end propagated from C0 (C_nb at node 0) with gyro bias ``bias`` (rad/s);
+        accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
+        v = gtsam.Values()
+        Rk = self.from_nav(0, C0).matrix()
+        for k in range(k_end + 1):
+            v.insert(R(k), gtsam.Rot3(Rk))
             if k < k_end:
                 Rk = self.step(k, Rk, bias)
-        if not v.exists(B):
-            v.insert(B, np.asarray(bias, dtype=float))
-        if not v.exists(A):
-            v.insert(A, np.zeros(3) if accel_bias is None else np.asarray(accel_bias, dtype=float))
+        v.insert(B, np.asarray(bias, dtype=float))
+        v.insert(A, np.zeros(3) if accel_bias is None else np.asarray(accel_bias, dtype=float))
         return v
 
     def level_attitude(self, heading: float, k: int = 0) -> np.ndarray:
