@@ -28,11 +28,13 @@ from .spatial_graph import SpatialFactors, _exp_m, _log_m, _so3_jacobians
 
 
 def prefix_products(A: np.ndarray) -> np.ndarray:
-    """Q_0 = I, Q_{k+1} = Q_k·A_k for (K, 3, 3) → (K+1, 3, 3); a log-depth scan of batched products."""
-    Q = np.concatenate([np.eye(3)[None], A], axis=0)
+    """Q_0 = I, Q_{k+1} = Q_k·A_k for (..., K, 3, 3) → (..., K+1, 3, 3); a log-depth scan of batched
+    products along the K axis."""
+    eye = np.broadcast_to(np.eye(3), A.shape[:-3] + (1, 3, 3))
+    Q = np.concatenate([eye, A], axis=-3)
     step = 1
-    while step < Q.shape[0]:
-        Q[step:] = Q[:-step] @ Q[step:]
+    while step < Q.shape[-3]:
+        Q[..., step:, :, :] = Q[..., :-step, :, :] @ Q[..., step:, :, :]
         step *= 2
     return Q
 
@@ -83,15 +85,23 @@ class RigidProblem:
         R_k the chain is a prefix product (vectorised); started from the navigation frame turning
         exactly, Exp(−ω t_k)·R_0·Q_k, each sweep shrinks the error by ~|ω|·t (≤ 0.05 over 10 min).
         """
-        theta = _log_m(self.dR @ _exp_m(self.J @ (np.asarray(bias) - self.b_hat)))
-        R0 = np.asarray(R0, dtype=float)
-        Rs = self.P @ R0 @ prefix_products(_exp_m(theta))[: self.n]
+        return self.chains_zeroth(np.asarray(R0, dtype=float)[None], np.asarray(bias, dtype=float)[None], tol, max_sweeps)[0]
+
+    def chains_zeroth(self, R0s: np.ndarray, biases: np.ndarray, tol: float = 1e-13, max_sweeps: int = 30) -> np.ndarray:
+        """``chain_zeroth`` for m starts at once: R0s (m, 3, 3), biases (m, 3) → (m, n, 3, 3). Each chain
+        sweeps until its own change is below ``tol``, exactly as it would alone."""
+        m, n = R0s.shape[0], self.n
+        theta = np.stack([_log_m(self.dR @ _exp_m(self.J @ (b - self.b_hat))) for b in biases])  # (m, n, 3)
+        R0s = np.asarray(R0s, dtype=float)[:, None]
+        Rs = self.P @ R0s @ prefix_products(_exp_m(theta.reshape(-1, 3)).reshape(m, n, 3, 3))[:, :n]
+        active = np.arange(m)
         for _ in range(max_sweeps):
-            phi = theta - np.einsum("kji,kj->ki", Rs, self.omega_dt)
-            new = R0 @ prefix_products(_exp_m(phi))[: self.n]
-            done = np.max(np.abs(new - Rs)) < tol
-            Rs = new
-            if done:
+            phi = theta[active] - np.einsum("mkji,kj->mki", Rs[active], self.omega_dt)
+            new = R0s[active] @ prefix_products(_exp_m(phi.reshape(-1, 3)).reshape(-1, n, 3, 3))[:, :n]
+            done = np.max(np.abs(new - Rs[active]), axis=(1, 2, 3)) < tol
+            Rs[active] = new
+            active = active[~done]
+            if active.size == 0:
                 break
         return Rs
 
@@ -111,17 +121,27 @@ class RigidProblem:
         move Gauss–Newton's fixed point off the minimum along the flat heading direction)."""
         bias = np.asarray(bias, dtype=float)
         if self.zeroth:
-            r = self._levelling(self.chain_zeroth(R0, bias), bias, accel_bias)[0]
             if not jacobian:
-                return r
-            H = np.zeros((r.size, 9))
-            for i in range(3):  # forward differences: the chain's Earth-rate terms depend on R_k
+                return self._levelling(self.chain_zeroth(R0, bias), bias, accel_bias)[0]
+            # forward differences (the chain's Earth-rate terms depend on R_k): the base chain and the
+            # six perturbed ones swept together
+            R0s, biases = [R0], [bias]
+            for i in range(3):
                 d = np.zeros(3)
                 d[i] = 1e-7
-                H[:, i] = (self._levelling(self.chain_zeroth(_exp_m(d[None])[0] @ R0, bias), bias, accel_bias)[0] - r) / 1e-7
+                R0s.append(_exp_m(d[None])[0] @ R0)
+                biases.append(bias)
+            for i in range(3):
                 b1 = bias.copy()
                 b1[i] += self.h_bias
-                H[:, 3 + i] = (self._levelling(self.chain_zeroth(R0, b1), b1, accel_bias)[0] - r) / self.h_bias
+                R0s.append(R0)
+                biases.append(b1)
+            chains = self.chains_zeroth(np.array(R0s), np.array(biases))
+            r = self._levelling(chains[0], bias, accel_bias)[0]
+            H = np.zeros((r.size, 9))
+            for i in range(3):
+                H[:, i] = (self._levelling(chains[1 + i], bias, accel_bias)[0] - r) / 1e-7
+                H[:, 3 + i] = (self._levelling(chains[4 + i], biases[4 + i], accel_bias)[0] - r) / self.h_bias
         else:
             Q, Jc = self.propagate(bias)
             r, Rt, p = self._levelling(R0 @ Q, bias, accel_bias)

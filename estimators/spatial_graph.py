@@ -49,19 +49,34 @@ B = gtsam.symbol("b", 0)
 A = gtsam.symbol("a", 0)
 
 
-def _so3_jacobians(w: np.ndarray):
-    """Right Jacobian Jr(w) and its inverse (gtsam's ExpmapDerivative / LogmapDerivative) for (n, 3)."""
+def _so3_series(w: np.ndarray):
+    """|w|², |w| (1 where small), the small-angle mask and [w]×, [w]×² for (n, 3)."""
     t2 = np.einsum("ki,ki->k", w, w)
     t = np.sqrt(t2)
     small = t < 1e-4
     ts = np.where(small, 1.0, t)
+    W = skew(w)
+    return t2, ts, small, W, W @ W
+
+
+def _jr(w: np.ndarray) -> np.ndarray:
+    """Right Jacobian Jr(w) (gtsam's ExpmapDerivative) for (n, 3)."""
+    t2, ts, small, W, W2 = _so3_series(w)
     a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
     b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    return np.eye(3) - a[:, None, None] * W + b[:, None, None] * W2
+
+
+def _jr_inv(w: np.ndarray) -> np.ndarray:
+    """Inverse right Jacobian Jr⁻¹(w) (gtsam's LogmapDerivative) for (n, 3)."""
+    t2, ts, small, W, W2 = _so3_series(w)
     c = np.where(small, 1.0 / 12.0 + t2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
-    W = skew(w)
-    W2 = W @ W
-    eye = np.eye(3)
-    return eye - a[:, None, None] * W + b[:, None, None] * W2, eye + 0.5 * W + c[:, None, None] * W2
+    return np.eye(3) + 0.5 * W + c[:, None, None] * W2
+
+
+def _so3_jacobians(w: np.ndarray):
+    """Right Jacobian Jr(w) and its inverse for (n, 3)."""
+    return _jr(w), _jr_inv(w)
 
 
 def _exp_m(w: np.ndarray) -> np.ndarray:
@@ -114,30 +129,45 @@ class ZerothGyro:
         for i in range(n):
             cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = b.cov[k0 + i]
 
+        # θ(b) = Log(ΔR·Exp(J δb)) and Jr⁻¹(θ) depend on the bias alone: an optimiser evaluates the error
+        # and then linearises at the same values, so the last bias's are kept
+        last = {}
+
+        def theta_of(bias):
+            key = bias.tobytes()
+            if last.get("key") != key:
+                theta = _log_m(dR @ _exp_m(J @ (bias - b_hat)))
+                last.clear()
+                last.update(key=key, theta=theta)
+            return last
+
+        rows = np.arange(n)
+
         def error(this, values, H):
             Rs = np.array([values.atRot3(key).matrix() for key in keys])
             Ri, Rj = Rs[:-1], Rs[1:]
-            db = values.atVector(B) - b_hat
-            theta = _log_m(dR @ _exp_m(J @ db))
+            th = theta_of(values.atVector(B))
+            theta = th["theta"]
             a = np.einsum("kji,j->ki", Ri, omega) * dt[:, None]
             phi = theta - a
             X = np.swapaxes(Ri, 1, 2) @ Rj
             E = np.swapaxes(_exp_m(phi), 1, 2) @ X
             e = _log_m(E)
             if H is not None:
-                Jr_phi = _so3_jacobians(phi)[0]
-                Jri_e = _so3_jacobians(e)[1]
-                Jri_theta = _so3_jacobians(theta)[1]
+                if "Jri_theta" not in th:
+                    th["Jri_theta"] = _jr_inv(theta)
+                Jr_phi = _jr(phi)
+                Jri_e = _jr_inv(e)
                 EtJ = np.swapaxes(E, 1, 2) @ Jr_phi
                 Hi = Jri_e @ (-np.swapaxes(X, 1, 2) + EtJ @ skew(a))
-                Hb = -Jri_e @ EtJ @ Jri_theta @ J
+                Hb = -Jri_e @ EtJ @ th["Jri_theta"] @ J
+                # block m of the error rows 3i..3i+2: Hi[i] at m = i, Jri_e[i] at m = i + 1
+                Hall = np.zeros((n + 1, n, 3, 3))
+                Hall[rows, rows] = Hi
+                Hall[rows + 1, rows] = Jri_e
+                Hall = Hall.reshape(n + 1, 3 * n, 3)
                 for m in range(n + 1):
-                    Hm = np.zeros((3 * n, 3))
-                    if m < n:
-                        Hm[3 * m : 3 * m + 3] = Hi[m]
-                    if m > 0:
-                        Hm[3 * m - 3 : 3 * m] = Jri_e[m - 1]
-                    H[m] = Hm
+                    H[m] = Hall[m]
                 H[n + 1] = Hb.reshape(3 * n, 3)
             return e.reshape(-1)
 
@@ -179,6 +209,7 @@ class Levelling:
         PM, PG = self.PM[k0:k1], self.PG[k0:k1]
         PMs, PGs = PM.reshape(2 * n, 3), -PG.reshape(2 * n, 3)
         b_hat = self.b_hat
+        rows = np.arange(n)
 
         def error(this, values, H):
             Rs = np.array([values.atRot3(key).matrix() for key in keys])
@@ -187,11 +218,11 @@ class Levelling:
             db = values.atVector(B) - b_hat
             e = g[:, None] * np.einsum("kij,kj->ki", P, p) - Pf + PM @ ba - PG @ db
             if H is not None:
-                Hr = g[:, None, None] * (P @ skew(p))  # (n, 2, 3)
+                Hall = np.zeros((n, n, 2, 3))
+                Hall[rows, rows] = g[:, None, None] * (P @ skew(p))  # bin i's rows 2i, 2i+1 of key i
+                Hall = Hall.reshape(n, 2 * n, 3)
                 for i in range(n):
-                    Hi = np.zeros((2 * n, 3))
-                    Hi[2 * i : 2 * i + 2] = Hr[i]
-                    H[i] = Hi
+                    H[i] = Hall[i]
                 H[n] = PMs
                 H[n + 1] = PGs
             return e.reshape(-1)

@@ -59,6 +59,34 @@ def test_zeroth_chain_sweeps_equal_the_sequential_recursion(low_noise):
     np.testing.assert_allclose(rp.chain_zeroth(C0, b), np.array(ref), atol=1e-12)
 
 
+def test_batched_zeroth_chains_equal_each_chain_alone(low_noise):
+    """The forward-difference Jacobian sweeps its seven chains together; each must come out bit for bit
+    as it would alone (each chain stops at its own convergence)."""
+    rec, truth, bins = low_noise
+    rp = RigidProblem(SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth"), bins.K)
+    rng = np.random.default_rng(5)
+    R0s = np.array([_exp_m(rng.normal(scale=0.3, size=(1, 3)))[0] @ _exp_m(np.array([[0.0, 0.0, psi]]))[0] for psi in (0.0, 2.0, -2.5)])
+    biases = rng.normal(scale=1e-5, size=(3, 3))
+    batch = rp.chains_zeroth(R0s, biases)
+    for i in range(3):
+        assert np.array_equal(batch[i], rp.chain_zeroth(R0s[i], biases[i]))
+
+
+def test_zeroth_factor_keeps_no_stale_bias_term(low_noise):
+    """ZerothGyro keeps Log(ΔR·Exp(J δb)) of the last bias it saw: after the bias changes, the error and
+    Jacobians must equal those of a factor that has never been evaluated."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth")
+    used = F.zeroth.factor(0, 10)
+    for b in (np.zeros(3), np.array([3e-5, -2e-5, 1e-5]), np.zeros(3)):
+        v = F.initial_values(F.level_attitude(0.4), np.array([1e-5, 0.0, -1e-5]), 10)
+        v.update(B, b)
+        fresh = F.zeroth.factor(0, 10)
+        assert used.error(v) == fresh.error(v)
+        lu, lf = used.linearize(v), fresh.linearize(v)
+        assert np.array_equal(lu.jacobian()[0], lf.jacobian()[0]) and np.array_equal(lu.jacobian()[1], lf.jacobian()[1])
+
+
 @pytest.mark.parametrize("compensation", ["exact", "zeroth"])
 def test_rigid_cost_is_the_graph_error_on_the_chain(low_noise, compensation):
     """On the propagated chain every gyro factor is zero, so ½Σr² must equal gtsam's graph.error."""
