@@ -24,7 +24,7 @@ import numpy as np
 
 from scenarios.rotations import skew
 
-from .spatial_graph import SpatialFactors, _exp_m, _log_m, _so3_jacobians
+from .spatial_graph import SpatialFactors, _exp_m, _jr, _log_m
 
 
 def prefix_products(A: np.ndarray) -> np.ndarray:
@@ -72,7 +72,7 @@ class RigidProblem:
         Q = prefix_products(A)  # (n+1, 3, 3)
         # A_i(b + δb) = A_i·Exp(Jr(w_i) J_i δb), so Q_k(b + δb) = Q_k·Exp(Jc_k δb),
         # Jc_k = Q_kᵀ Σ_{i<k} Q_{i+1} Jr(w_i) J_i
-        S = np.cumsum(Q[1:] @ _so3_jacobians(w)[0] @ self.J, axis=0)
+        S = np.cumsum(Q[1:] @ _jr(w) @ self.J, axis=0)
         Jc = np.zeros_like(self.J)
         Jc[1:] = np.swapaxes(Q[1 : self.n], 1, 2) @ S[:-1]
         return Q[: self.n], Jc

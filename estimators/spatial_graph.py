@@ -74,11 +74,6 @@ def _jr_inv(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + 0.5 * W + c[:, None, None] * W2
 
 
-def _so3_jacobians(w: np.ndarray):
-    """Right Jacobian Jr(w) and its inverse for (n, 3)."""
-    return _jr(w), _jr_inv(w)
-
-
 def _exp_m(w: np.ndarray) -> np.ndarray:
     """Exp of rotation vectors (n, 3) → (n, 3, 3), Rodrigues with series near zero."""
     t2 = np.einsum("ki,ki->k", w, w)
