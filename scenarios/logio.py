@@ -38,12 +38,15 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pandas as pd
 
+from . import plausibility as plaus
 from .earth import OMEGA_IE
 from .record import ImuRecord
 from .units import DEG, G0
 
 __all__ = [
     "LogError",
+    "LogWarning",
+    "WriteError",
     "read_log",
     "write_log",
     "atomic_write_text",
@@ -91,6 +94,10 @@ class LogError(ValueError):
     """An IMU log cannot be read or written; the one-line message names the file, column and row."""
 
 
+class LogWarning(UserWarning):
+    """An IMU log is readable but unusual (see ``scenarios.plausibility``); one-line message."""
+
+
 # --------------------------------------------------------------------------------------------------
 # small helpers
 
@@ -127,7 +134,8 @@ def log_format(path) -> str:
     try:
         return _EXTENSIONS[ext]
     except KeyError:
-        raise _fail(path, f"unsupported extension {ext or '(none)'!r}; expected .csv, .parquet or .pq") from None
+        what = f"unsupported extension {ext!r}" if ext else "no file extension"
+        raise _fail(path, f"{what}; expected .csv, .parquet or .pq") from None
 
 
 def _frame(path, frame) -> tuple[str, tuple[int, int, int], np.ndarray]:
@@ -156,13 +164,34 @@ _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
 
+class WriteError(OSError):
+    """An OSError on writing whose one-line message names the target file, not the temporary file."""
+
+    def __str__(self) -> str:
+        return str(self.args[1]) if len(self.args) > 1 else super().__str__()
+
+
+def _target_error(e: OSError, path: str, directory: str) -> WriteError:
+    why = e.strerror or type(e).__name__
+    if not os.path.isdir(directory):
+        fix = f"the directory {directory} does not exist; create it or choose another output path"
+    elif isinstance(e, PermissionError):
+        fix = f"the directory {directory} is not writable; choose another output path"
+    else:
+        fix = "expected a writable output path"
+    return WriteError(e.errno, _one_line(f"{path}: cannot write ({why}); {fix}"))
+
+
 @contextlib.contextmanager
 def _atomic_open(path, mode: str = "wb", **open_kw) -> Iterator[Any]:
     """Yield a file object on a temporary file next to ``path``; on success fsync and os.replace it
     onto ``path``; on any exception remove the temporary file and leave ``path`` untouched."""
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+    except OSError as e:
+        raise _target_error(e, path, directory) from None
     try:
         try:
             f = os.fdopen(fd, mode, **open_kw)
@@ -179,9 +208,11 @@ def _atomic_open(path, mode: str = "wb", **open_kw) -> Iterator[Any]:
             perms = 0o666 & ~_UMASK
         os.chmod(tmp, perms)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and tmp in (e.filename, e.filename2):
+            raise _target_error(e, path, directory) from None
         raise
     with contextlib.suppress(OSError):  # make the rename durable (best effort)
         dfd = os.open(directory, os.O_RDONLY)
@@ -303,25 +334,61 @@ def _row(k: int, time: np.ndarray | None = None) -> str:
     return s
 
 
-def read_log(path, *, frame: str = "FRD", increments: bool = False, gyro_units: str = "rad/s") -> ImuRecord:
-    """Read and validate an IMU log; return an FRD ``ImuRecord`` in rad/s and m/s².
+def read_log(
+    path,
+    *,
+    frame: str = "FRD",
+    increments: bool = False,
+    gyro_units: str = "rad/s",
+    time_units: str | None = None,
+    allow_long: bool = False,
+    on_warning: Callable[[str], None] | None = None,
+) -> ImuRecord:
+    """Read and validate an IMU log; return an FRD ``ImuRecord`` in s, rad/s and m/s².
 
     frame: body frame of the file ("FRD", "RFU" or "FLU", case-insensitive).
     increments: the sensor columns hold delta-angles (rad) / delta-velocities (m/s) over
         (t_{k−1}, t_k]; they are divided by dt_k (row 0: the median period).
     gyro_units: "rad/s" (default) or "deg/s" (converted; the deg/s plausibility check is skipped).
-    Raises LogError (one-line message naming file, column, row) for anything wrong.
+    time_units: unit of the time column, "s", "ms", "us" or "ns"; None (default) means seconds, with
+        the suspicion that it may not be (see ``scenarios.plausibility``).
+    allow_long: accept a record longer than ``plausibility.LONG_RECORD_S``.
+    on_warning: called with each one-line warning (merely unusual data); default ``warnings.warn``
+        with :class:`LogWarning`.
+    Raises LogError (one-line message naming file, column, row) for anything wrong, including data
+    that contradict the stated units, increments or frame.
     """
     spath = os.fspath(path)
+    if not os.path.exists(spath):
+        raise _fail(spath, "file not found; expected an IMU log (.csv, .parquet or .pq)")
+    if not os.path.isfile(spath):
+        what = "a directory" if os.path.isdir(spath) else "not a regular file"
+        raise _fail(spath, f"{what}, not a regular file; expected an IMU log (.csv, .parquet or .pq)")
     fmt = log_format(spath)
     fname, perm, signs = _frame(spath, frame)
     units = gyro_units.strip().lower() if isinstance(gyro_units, str) else gyro_units
     if units not in _GYRO_UNITS:
         raise _fail(spath, f"unknown gyro_units {gyro_units!r}; expected 'rad/s' or 'deg/s'")
-    if not os.path.exists(spath):
-        raise _fail(spath, "file not found; expected an IMU log (.csv, .parquet or .pq)")
-    if not os.path.isfile(spath):
-        raise _fail(spath, "not a regular file; expected an IMU log (.csv, .parquet or .pq)")
+    tunits = time_units.strip().lower() if isinstance(time_units, str) else time_units
+    if tunits is not None and tunits not in plaus.TIME_UNITS:
+        raise _fail(spath, f"unknown time units {time_units!r}; expected one of s, ms, us, ns")
+    tscale = plaus.TIME_UNITS[tunits] if tunits is not None else 1.0
+
+    def warn(msg: str) -> None:
+        line = _one_line(f"{spath}: {msg}")
+        if on_warning is None:
+            warnings.warn(line, LogWarning, stacklevel=3)
+        else:
+            on_warning(line)
+
+    # a multi-gigabyte file with a wrong time unit or days of data is refused from its first and last
+    # rows, before it is parsed
+    pre = _prescan(spath, fmt)
+    if pre is not None:
+        p_period, p_duration = pre[0] * tscale, pre[1] * tscale
+        for f in plaus.check_sampling(p_period, p_duration, time_units=tunits, allow_long=allow_long):
+            if f.level == "error":
+                raise _fail(spath, f.message)
 
     names, get, n = _read_table(spath, fmt)
 
@@ -373,7 +440,7 @@ def read_log(path, *, frame: str = "FRD", increments: bool = False, gyro_units: 
             if nan.any():
                 k = int(np.flatnonzero(nan)[0])
                 raise _fail(spath, f"column 'time' {_row(k)}: empty/NaN; expected a time in s in every row")
-            time = vals
+            time = vals * tscale if tscale != 1.0 else vals
         elif nan.any() and not nan.all():
             k = int(np.flatnonzero(nan)[0])
             raise _fail(
@@ -418,12 +485,19 @@ def read_log(path, *, frame: str = "FRD", increments: bool = False, gyro_units: 
             "irregular sampling (burst); expected near-uniform sampling",
         )
 
+    duration = float(time[-1] - time[0])
+    found = plaus.check_sampling(dt, duration, time_units=tunits, allow_long=allow_long)
+    for f in found:
+        if f.level == "error":
+            raise _fail(spath, f.message)
+
     gyro = np.column_stack([data[c] for c in GYRO_COLUMNS])
     accel = np.column_stack([data[c] for c in ACCEL_COLUMNS])
     gyro_axes = tuple(bool(np.isfinite(gyro[0, i])) for i in range(3))
     accel_axes = tuple(bool(np.isfinite(accel[0, i])) for i in range(3))
     if not any(gyro_axes):
         raise _fail(spath, f"columns {', '.join(GYRO_COLUMNS)} are all empty; expected at least one gyro axis")
+    raw_accel = accel
 
     # ---- to mean rates, rad/s, FRD
     with np.errstate(all="ignore"):
@@ -452,9 +526,14 @@ def read_log(path, *, frame: str = "FRD", increments: bool = False, gyro_units: 
         if not accel_ok:
             alt = ""
             if increments and ACCEL_BAND[0] <= fmed * dt <= ACCEL_BAND[1]:
-                alt = "the columns look like mean rates / specific force, not increments: read with increments=False"
+                alt = "the columns look like mean rates / specific force, not increments: drop --increments (increments=False)"
             elif not increments and ACCEL_BAND[0] <= fmed / dt <= ACCEL_BAND[1]:
-                alt = f"the columns look like delta-velocities / delta-angles over {dt:.4g} s: read with increments=True"
+                alt = f"the columns look like delta-velocities / delta-angles over {dt:.4g} s: pass --increments (increments=True)"
+            elif increments:
+                for tu, sc in (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9)):
+                    if tunits is None and ACCEL_BAND[0] <= fmed / sc <= ACCEL_BAND[1]:
+                        alt = f"the increments fit a time column in {tu}: pass --time-units {tu}"
+                        break
             if G_UNITS_BAND[0] <= fmed <= G_UNITS_BAND[1]:
                 raise _fail(
                     spath,
@@ -481,8 +560,57 @@ def read_log(path, *, frame: str = "FRD", increments: bool = False, gyro_units: 
                     f"≈ Earth rate in deg/s ({EARTH_RATE_AS_DEG_S:.4g}); {hint}",
                 )
 
+    # ---- frame: gravity's axis and sign against the frame claimed
+    for f in plaus.check_frame(raw_accel, accel_axes, fname, FRAMES):
+        raise _fail(spath, f.message)
+    found += plaus.check_gyro_noise(gyro, gyro_axes, dt, duration, time_units=tunits)
+    for f in found:
+        if f.level == "warning":
+            warn(f.message)
+
     meta = {"source": spath, "frame": fname, "increments": bool(increments), "format": fmt, "gyro_units": units}
+    if tunits is not None:
+        meta["time_units"] = tunits
     return ImuRecord(time, gyro, accel, gyro_axes, accel_axes, meta)
+
+
+PRESCAN_MIN_BYTES = 8 << 20  # smaller files are parsed whole in well under a second
+
+
+def _prescan(path: str, fmt: str) -> tuple[float, float] | None:
+    """(median period, duration) in the file's time unit from its first rows and last row, without
+    parsing the whole file; None for a small file or anything unexpected (the full read judges)."""
+    try:
+        if os.path.getsize(path) < PRESCAN_MIN_BYTES:
+            return None
+        if fmt == "csv":
+            head = pd.read_csv(path, nrows=2000, dtype=str, keep_default_na=False, skipinitialspace=True)
+            cols = [str(c).strip() for c in head.columns]
+            if TIME_COLUMN not in cols:
+                return None
+            j = cols.index(TIME_COLUMN)
+            t = pd.to_numeric(head.iloc[:, j], errors="coerce").to_numpy(dtype=float)
+            with open(path, "rb") as fh:
+                fh.seek(max(0, os.path.getsize(path) - 65536))
+                lines = [ln for ln in fh.read().decode("utf-8", "replace").splitlines() if ln.strip()]
+            t_last = float(lines[-1].split(",")[j])
+        else:
+            import pyarrow.parquet as pq
+
+            pf = pq.ParquetFile(path)
+            names = [str(c).strip() for c in pf.schema_arrow.names]
+            if TIME_COLUMN not in names:
+                return None
+            first = pf.read_row_group(0, columns=[pf.schema_arrow.names[names.index(TIME_COLUMN)]])
+            t = first.column(0).to_numpy(zero_copy_only=False).astype(float)[:2000]
+            last = pf.read_row_group(pf.num_row_groups - 1, columns=[pf.schema_arrow.names[names.index(TIME_COLUMN)]])
+            t_last = float(last.column(0).to_numpy(zero_copy_only=False)[-1])
+        d = np.diff(t)
+        if t.size < 3 or not (np.isfinite(d).all() and (d > 0).all() and math.isfinite(t_last)) or not t_last > t[0]:
+            return None
+        return float(np.median(d)), float(t_last - t[0])
+    except Exception:
+        return None
 
 
 # --------------------------------------------------------------------------------------------------

@@ -471,7 +471,7 @@ def test_accel_in_g_at_10_hz_mentions_both_readings(tmp_path):
     df[list(logio.ACCEL_COLUMNS)] /= 9.80665  # |f| ≈ 1: units of g, or delta-velocities over 0.1 s
     p = tmp_path / "g10.csv"
     write_df(df, p)
-    refused(p, "looks like units of g; multiply by 9.80665", "read with increments=True")
+    refused(p, "looks like units of g; multiply by 9.80665", "pass --increments")
 
 
 @pytest.mark.parametrize("scale,shown", [(3.28084, "32.15"), (0.5, "4.9")])
@@ -503,11 +503,11 @@ def test_increments_mixup_hint(tmp_path, rec):
     # rates read as increments: dividing by dt makes them 100× too large
     p = tmp_path / "a.csv"
     write_log(rec, p)
-    refused(p, "accelerometer magnitude", "far from g", "not increments: read with increments=False", increments=True)
+    refused(p, "accelerometer magnitude", "far from g", "not increments: drop --increments", increments=True)
     # increments read as rates: 100× too small
     q = tmp_path / "b.csv"
     write_log(rec, q, increments=True)
-    refused(q, "accelerometer magnitude 0.098", "read with increments=True")
+    refused(q, "accelerometer magnitude 0.098", "pass --increments")
 
 
 # ------------------------------------------------------------------------------------------ atomic writes
