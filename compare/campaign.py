@@ -23,23 +23,26 @@ built in Python (``Campaign.from_mapping(dict)``, the same schema as a dict)::
     motion = ["carousel", "static"]
 
     [[estimator]]                  # estimator[0], estimator[1], … (0-based in error messages)
-    name = "lm"                    # a registry name (northbench list estimators)
-    label = "lm-1s"                # optional, unique: tells two configurations of one estimator apart
+    name = "<registry name>"       # northbench list estimators
+    label = "smoother-1s"          # optional, unique: tells two configurations of one estimator apart
     params = { bin_s = 1.0 }       # hyper-parameters (the class's keyword-only __init__ arguments)
 
     [[estimator]]
-    name = "ekf"
-    initial_heading_error_deg = 5  # aiding for filters: the runner passes initial_heading_deg =
-                                   # truth + e·u, u ~ U(−1, 1) from the run's own aiding stream (the
-                                   # same u for every estimator of a run: paired), and
-                                   # initial_heading_sigma_deg = e
+    name = "<an estimator that takes_aid>"
+    initial_heading_error_deg = 5  # aiding (compare.aiding): initial_heading_deg = truth + offset, the
+                                   # offset drawn from the run's own aiding stream (the same draw for
+                                   # every estimator of a run: paired)
+    aid_distribution = "normal"    # normal: N(0, e²) (default); uniform: U(−e, e); fixed: ±e
+    aid_sigma_deg = 1              # optional: the σ declared to the estimator (default: the draw's
+                                   # own σ — e, e/√3, e); smaller than the draw's σ is overconfident
 
 Validation: an unknown table or key, a wrong type or an out-of-range value raises ``CampaignError``
 (one line naming the file and key path, e.g. ``smoke.toml: estimator[1].params.bin_s: expected a
 number in [0.01, 60], got 'x'``). Scenario keys are checked by ``ScenarioSpec.from_mapping``,
-estimator names by the registry, hyper-parameter names by the class's ``_param_names()``, their types
-against the class defaults, and well-known ones (bin_s, compensation, model, …) against their ranges;
-finally each estimator is constructed once, so its own checks run before any work starts.
+estimator names by the registry, hyper-parameter names by the class's ``_param_names()``, their values
+against the constraints the class declares (``Estimator.param_constraints``) and their types against
+the class defaults; finally each estimator is constructed once, so its own checks run before any work
+starts. Nothing here knows an estimator by name.
 
 Seeds. Run ``i`` of a grid point uses ``SeedSequence(seed, spawn_key=(h, i))``, where ``h`` is a 64-bit
 hash of the canonical JSON of the point's full scenario spec. The data of a run therefore depend only
@@ -47,16 +50,17 @@ on (root seed, scenario, i): adding estimators, adding or reordering grid values
 campaign over the same scenario does not change them, and distinct grid points get independent draws.
 The data (record, truth, bound) of a (point, seed) are generated once and shared by all estimators.
 
-Content key. Every run has a key: the first 24 hex digits of SHA-256 over the canonical JSON of the
-harness version, the scenario spec dict, the point's grid values, the seed identity, the estimator
-(label, name, version, resolved hyper-parameters, aiding), the evaluation times and the metric
-settings. Everything in a results row except the timing columns is a function of its key, so the
-results store recomputes only keys that have no file.
+Content key. Every run has an identity (``run_id``): the first 24 hex digits of SHA-256 over the
+canonical JSON of the scenario spec dict, the point's grid values, the seed identity, the estimator
+(label, name, version, resolved hyper-parameters, aid), the evaluation times and the metric settings.
+Its key hashes the identity together with the fingerprints of the code that makes the row
+(compare.fingerprint: scenario generator and bound, row builder and metrics, the estimator's own
+modules). Everything in a results row except the timing columns is a function of its key, so the
+results store recomputes only keys that have no file, and a row made by other code is never served.
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import json
 import math
@@ -65,14 +69,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from scenarios import ScenarioSpec, SpecError
 
-HARNESS_VERSION = "1"
+from .aiding import DISTRIBUTIONS, Aid
+from .keys import KEY_HEX, canonical_json, content_hash, run_seed, scenario_hash64  # noqa: F401 (re-exported)
+
 SEED_SCHEME = "content-hash-v1"
-AID_TAG = 0x41494445  # "AIDE": entropy word of the aiding stream (separate from the generator's streams)
-KEY_HEX = 24
 DEFAULT_QUICK_RUNS = 3
 MAX_RUNS = 1_000_000
 
@@ -81,48 +83,6 @@ AIDING_PARAMS = ("initial_heading_deg", "initial_heading_sigma_deg")
 
 class CampaignError(ValueError):
     """An invalid campaign; the message names the file and key path. One line."""
-
-
-# ---------------------------------------------------------------------------------------------------
-def canonical_json(obj) -> str:
-    """Sorted keys, no spaces, no NaN: the form that is hashed."""
-    return json.dumps(_jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating,)):
-        return float(v)
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, float) and not math.isfinite(v):
-        return repr(v)  # "inf" / "nan" as strings: JSON has neither
-    if v is None or isinstance(v, (bool, int, float, str)):
-        return v
-    return repr(v)
-
-
-def content_hash(obj, n: int = KEY_HEX) -> str:
-    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:n]
-
-
-def scenario_hash64(spec_dict: dict) -> int:
-    return int(hashlib.sha256(canonical_json(spec_dict).encode()).hexdigest()[:16], 16)
-
-
-def run_seed(root: int, spec_dict: dict, index: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence(root, spawn_key=(scenario_hash64(spec_dict), index))
-
-
-def aiding_uniform(root: int, spec_dict: dict, index: int) -> float:
-    """u ~ U(−1, 1) for run ``index`` of a scenario, from a stream of its own."""
-    ss = np.random.SeedSequence([root, AID_TAG], spawn_key=(scenario_hash64(spec_dict), index))
-    return float(np.random.Generator(np.random.PCG64(ss)).uniform(-1.0, 1.0))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -138,23 +98,9 @@ def _fmt(v) -> str:
     return repr(v)
 
 
-# well-known hyper-parameters: name → (check, description)
-_PARAM_CHECKS: dict[str, tuple[Any, str]] = {
-    "bin_s": (lambda v: _num(v) and 0.01 <= v <= 60, "a number in [0.01, 60]"),
-    "coarse_bin_s": (lambda v: _num(v) and 0.01 <= v <= 600, "a number in [0.01, 600]"),
-    "compensation": (lambda v: v in ("exact", "zeroth"), "'exact' or 'zeroth'"),
-    "model": (lambda v: v in ("auto", "spatial", "planar"), "'auto', 'spatial' or 'planar'"),
-    "starts": (lambda v: _int(v) and 1 <= v <= 64, "an integer in [1, 64]"),
-    "heading_grid": (lambda v: _int(v) and 4 <= v <= 3600, "an integer in [4, 3600]"),
-    "max_iterations": (lambda v: _int(v) and 1 <= v <= 100000, "an integer in [1, 100000]"),
-    "window_s": (lambda v: v is None or (_num(v) and 0 < v <= 86400), "a window in (0, 86400] s"),
-    "initial_heading_deg": (lambda v: v is None or (_num(v) and math.isfinite(v)), "a finite heading in degrees"),
-    "initial_heading_sigma_deg": (lambda v: v is None or (_num(v) and 0 < v <= 180), "a number in (0, 180]"),
-}
-
 _CAMPAIGN_KEYS = {"name", "description", "runs", "quick_runs", "seed", "eval_times_s", "eval_every_s", "converged_threshold_deg", "bound_bin_s"}
 _TOP_KEYS = ("campaign", "scenario", "grid", "estimator")
-_ESTIMATOR_KEYS = ("name", "label", "params", "initial_heading_error_deg")
+_ESTIMATOR_KEYS = ("name", "label", "params", "initial_heading_error_deg", "aid_distribution", "aid_sigma_deg")
 
 
 @dataclass(frozen=True)
@@ -164,7 +110,12 @@ class EstimatorConfig:
     version: str
     params: dict  # resolved: every hyper-parameter with its value (defaults filled in)
     given: dict  # the hyper-parameters as written (passed to the constructor)
-    initial_heading_error_deg: float | None = None
+    aid: Aid | None = None  # the initial heading handed to an estimator that takes one
+    code: dict = field(default_factory=dict)  # compare.fingerprint.code_identity of the class
+
+    @property
+    def initial_heading_error_deg(self) -> float | None:
+        return self.aid.error_deg if self.aid is not None else None
 
     def identity(self) -> dict:
         return {
@@ -172,7 +123,7 @@ class EstimatorConfig:
             "name": self.name,
             "version": self.version,
             "params": self.params,
-            "initial_heading_error_deg": self.initial_heading_error_deg,
+            "aid": self.aid.identity() if self.aid is not None else None,
         }
 
 
@@ -180,8 +131,10 @@ class EstimatorConfig:
 class Task:
     """One estimator run on a unit's data."""
 
-    key: str
+    key: str  # content key: run identity + the code that makes it
     estimator: EstimatorConfig
+    run_id: str = ""  # the run's identity without the code (a stale row and its recomputation share it)
+    code: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -418,24 +371,29 @@ class Campaign:
                     threshold_deg=self.threshold_deg,
                     bound_bin_s=self.bound_bin_s,
                 )
-                u.tasks = [Task(self.run_key(u, e), e) for e in self.estimators]
+                u.tasks = [self.task(u, e) for e in self.estimators]
                 yield u
 
+    def task(self, unit: Unit, est: EstimatorConfig) -> Task:
+        identity = {
+            "scenario": unit.spec,
+            "point": unit.point,
+            "seed": unit.seed_identity,
+            "estimator": est.identity(),
+            "eval_times_s": unit.eval_times,
+            "metrics": {"converged_threshold_deg": self.threshold_deg, "bound_bin_s": self.bound_bin_s},
+        }
+        run_id = content_hash(identity)
+        return Task(key=content_hash({**identity, "code": est.code}), estimator=est, run_id=run_id, code=est.code)
+
     def run_key(self, unit: Unit, est: EstimatorConfig) -> str:
-        return content_hash(
-            {
-                "harness": HARNESS_VERSION,
-                "scenario": unit.spec,
-                "point": unit.point,
-                "seed": unit.seed_identity,
-                "estimator": est.identity(),
-                "eval_times_s": unit.eval_times,
-                "metrics": {"converged_threshold_deg": self.threshold_deg, "bound_bin_s": self.bound_bin_s},
-            }
-        )
+        return self.task(unit, est).key
 
     def keys(self, quick: bool = False) -> list[str]:
         return [t.key for u in self.units(quick) for t in u.tasks]
+
+    def run_ids(self, quick: bool = False) -> list[str]:
+        return [t.run_id for u in self.units(quick) for t in u.tasks]
 
 
 def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
@@ -469,11 +427,10 @@ def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
         if k not in names:
             raise CampaignError(f"{where}: {pp}: unknown hyper-parameter of {name!r} (known: {', '.join(names) or 'none'})")
         d = defaults.get(k)
-        if k in _PARAM_CHECKS:
-            check, what = _PARAM_CHECKS[k]
-            if not check(v):
-                raise CampaignError(f"{where}: {pp}: expected {what}, got {_fmt(v)}")
-        elif d is not None:
+        bad_param = cls.check_params({k: v})
+        if bad_param:
+            raise CampaignError(f"{where}: {path}.params.{bad_param}")
+        if d is not None:
             what = _type_mismatch(v, d)
             if what:
                 raise CampaignError(f"{where}: {pp}: expected {what}, got {_fmt(v)}")
@@ -482,30 +439,46 @@ def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
         if isinstance(v, float) and not math.isfinite(v):
             raise CampaignError(f"{where}: {pp}: expected a finite number, got {_fmt(v)}")
         given[k] = v
-    aid = e.get("initial_heading_error_deg")
-    if aid is not None:
-        if not (_num(aid) and 0 < aid <= 180):
-            raise CampaignError(f"{where}: {path}.initial_heading_error_deg: expected a number in (0, 180] degrees, got {_fmt(aid)}")
-        missing = [p for p in AIDING_PARAMS if p not in names]
-        if missing:
-            raise CampaignError(f"{where}: {path}.initial_heading_error_deg: estimator {name!r} takes no initial heading (no hyper-parameter {' or '.join(missing)})")
-        clash = [p for p in AIDING_PARAMS if p in given]
-        if clash:
-            raise CampaignError(f"{where}: {path}.params.{clash[0]}: set by the runner from initial_heading_error_deg; give one or the other")
-        aid = float(aid)
+    aid = _aid_config(e, path, where, name, cls, given)
     try:
         trial = dict(given)
         if aid is not None:
-            trial.update({"initial_heading_deg": 0.0, "initial_heading_sigma_deg": aid})
+            trial.update({"initial_heading_deg": 0.0, "initial_heading_sigma_deg": aid.sigma_deg})
         inst = cls(**trial)
         resolved = inst.get_params()
     except Exception as err:
         raise CampaignError(f"{where}: {path}.params: estimator {name!r} refuses these hyper-parameters ({' '.join(str(err).split())})") from None
     if aid is not None:
         for p in AIDING_PARAMS:
-            resolved[p] = "aided"  # per-run value, derived from the truth and initial_heading_error_deg
+            resolved[p] = "aided"  # per-run value, derived from the truth and the aid
     resolved = json.loads(canonical_json(resolved))
-    return EstimatorConfig(label=label, name=name, version=str(cls.version), params=resolved, given=given, initial_heading_error_deg=aid)
+    from .fingerprint import code_identity
+
+    return EstimatorConfig(label=label, name=name, version=str(cls.version), params=resolved, given=given, aid=aid, code=code_identity(cls))
+
+
+def _aid_config(e: dict, path: str, where: str, name: str, cls, given: dict) -> Aid | None:
+    """The aid of an [[estimator]] table (initial_heading_error_deg, aid_distribution, aid_sigma_deg)."""
+    err = e.get("initial_heading_error_deg")
+    if err is None:
+        for k in ("aid_distribution", "aid_sigma_deg"):
+            if k in e:
+                raise CampaignError(f"{where}: {path}.{k}: needs initial_heading_error_deg (the scale of the aid)")
+        return None
+    if not (_num(err) and 0 < err <= 180):
+        raise CampaignError(f"{where}: {path}.initial_heading_error_deg: expected a number in (0, 180] degrees, got {_fmt(err)}")
+    if not cls.takes_aid:
+        raise CampaignError(f"{where}: {path}.initial_heading_error_deg: estimator {name!r} takes no initial heading (its class does not declare takes_aid)")
+    clash = [p for p in AIDING_PARAMS if p in given]
+    if clash:
+        raise CampaignError(f"{where}: {path}.params.{clash[0]}: set by the runner from initial_heading_error_deg; give one or the other")
+    dist = e.get("aid_distribution", "normal")
+    if dist not in DISTRIBUTIONS:
+        raise CampaignError(f"{where}: {path}.aid_distribution: expected one of {', '.join(DISTRIBUTIONS)}, got {_fmt(dist)}")
+    sig = e.get("aid_sigma_deg")
+    if sig is not None and not (_num(sig) and 0 < sig <= 180):
+        raise CampaignError(f"{where}: {path}.aid_sigma_deg: expected a declared sigma in (0, 180] degrees, got {_fmt(sig)}")
+    return Aid(error_deg=float(err), distribution=dist, declared_sigma_deg=None if sig is None else float(sig))
 
 
 def _defaults(cls) -> dict:

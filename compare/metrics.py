@@ -19,16 +19,20 @@ Per run and evaluation time (``run_metrics``):
   heading unobservable: there is no consistency to test).
 - ``converged`` (current heading), ``converged_initial``: |err| ≤ 3σ *and* |err| ≤ ``threshold_deg``
   (default 1°), with err and σ finite.
-- ``failed``: the run raised, or the estimate is not finite, or the current heading did not converge.
+- ``failed`` (set by compare.execute with ``judged_failure``): a gross error — the run raised, the
+  estimate is not finite, or the initial or current heading error exceeds ``FAIL_K`` × the bound the
+  run is judged against. One thing, named "gross error" in the tables; ``converged`` is separate.
 - ``wall_time_s`` (cumulative estimator time up to the evaluation) and ``real_time_factor`` =
   record time / wall time (how many times faster than real time).
 
 Aggregates over runs: ``rms``, ``median_abs``, ``p95_abs`` each with a percentile-bootstrap
 confidence interval (``bootstrap_ci``, deterministic: a fixed seed), ``nees_summary`` (mean NEES and
 its two-sided χ² band: for n consistent 1-dof NEES values Σ ~ χ²(n), so the mean lies in
-[χ²_{α/2}(n)/n, χ²_{1−α/2}(n)/n]), ``failure_rate`` and ``efficiency`` = CRLB / RMS with the CRLB
-taken as the mean over runs of the per-run bound (1.0 is the physical limit). ``summarize`` applies
-them to a results table (compare.store schema) per grid point × estimator.
+[χ²_{α/2}(n)/n, χ²_{1−α/2}(n)/n]), ``failure_rate`` and ``efficiency`` = √(mean bound²) / RMS (the
+bound that matches an RMS over runs whose per-run bounds differ; 1.0 is the physical limit) with a
+bootstrap interval that resamples (error, bound) pairs. Each run is judged against its own bound
+(``bound_initial_deg``: its aid and its assumptions, compare.execute). ``summarize`` applies them to a
+results table (compare.store schema) per grid point × estimator.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from typing import Callable
 import numpy as np
 
 DEFAULT_THRESHOLD_DEG = 1.0
+FAIL_K = 5.0  # a gross error: |err| beyond 5 bounds (probability 6e-7 for an efficient Gaussian estimator)
 RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
 DEFAULT_N_BOOT = 1000
 DEFAULT_BOOT_SEED = 20240601
@@ -235,20 +240,49 @@ def failure_rate(failed) -> float:
     return float(np.mean(f)) if f.size else float("nan")
 
 
-def mean_bound(bounds) -> float:
-    """Mean over runs of the bound; inf if any run's bound is inf (unobservable), NaN if none."""
+def judged_failure(err0_deg, bound0_deg, err_deg, bound_deg, k: float = FAIL_K):
+    """Gross error per evaluation time: an error not finite, or beyond k × its bound (initial or current)."""
+    e0, b0 = np.asarray(err0_deg, dtype=float), np.asarray(bound0_deg, dtype=float)
+    e1, b1 = np.asarray(err_deg, dtype=float), np.asarray(bound_deg, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = ~(np.isfinite(e0) & np.isfinite(e1))
+        out |= np.abs(e0) > k * b0  # False where the bound is NaN or inf: no bound, no gross error
+        out |= np.abs(e1) > k * b1
+    return out
+
+
+def rms_bound(bounds) -> float:
+    """√(mean bound²) over runs: the bound an RMS over those runs is compared with; inf if any run's
+    bound is inf (unobservable), NaN if none."""
     b = np.asarray(bounds, dtype=float).ravel()
     b = b[~np.isnan(b)]
     if not b.size:
         return float("nan")
-    return float(np.mean(b))
+    return float(np.sqrt(np.mean(b * b)))
 
 
-def efficiency(crlb_mean: float, rms_err: float) -> float:
-    """CRLB / RMS (1.0 is the limit); NaN when either is not finite or the RMS is 0."""
-    if not (np.isfinite(crlb_mean) and np.isfinite(rms_err)) or rms_err <= 0:
+def efficiency(bound_rms: float, rms_err: float) -> float:
+    """√(mean bound²) / RMS (1.0 is the limit); NaN when either is not finite or the RMS is 0."""
+    if not (np.isfinite(bound_rms) and np.isfinite(rms_err)) or rms_err <= 0:
         return float("nan")
-    return float(crlb_mean / rms_err)
+    return float(bound_rms / rms_err)
+
+
+def efficiency_ci(err, bounds, *, n_boot: int = DEFAULT_N_BOOT, level: float = DEFAULT_LEVEL, seed: int = DEFAULT_BOOT_SEED) -> tuple[float, float]:
+    """Percentile-bootstrap interval of the efficiency, resampling runs as (error, bound) pairs."""
+    e = np.asarray(err, dtype=float).ravel()
+    b = np.asarray(bounds, dtype=float).ravel()
+    ok = np.isfinite(e) & np.isfinite(b)
+    e, b = e[ok], b[ok]
+    if e.size < 2 or n_boot < 1:
+        return float("nan"), float("nan")
+    rng = np.random.Generator(np.random.PCG64(seed))
+    idx = rng.integers(0, e.size, size=(n_boot, e.size))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eff = np.sqrt(np.mean(b[idx] ** 2, axis=1)) / np.sqrt(np.mean(e[idx] ** 2, axis=1))
+    a = (1.0 - level) / 2.0
+    lo, hi = np.percentile(eff[np.isfinite(eff)], [100 * a, 100 * (1 - a)]) if np.isfinite(eff).any() else (np.nan, np.nan)
+    return float(lo), float(hi)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -266,10 +300,19 @@ def aggregate(group, *, n_boot: int = DEFAULT_N_BOOT, level: float = DEFAULT_LEV
         out[f"median_{name}_deg"], out[f"median_{name}_lo"], out[f"median_{name}_hi"] = m, mlo, mhi
         p, plo, phi = with_ci(x, p95_abs, **kw)
         out[f"p95_{name}_deg"], out[f"p95_{name}_lo"], out[f"p95_{name}_hi"] = p, plo, phi
-    out["crlb_initial_deg"] = mean_bound(group["crlb_initial_heading_deg"])
-    out["crlb_heading_deg"] = mean_bound(group["crlb_heading_deg"])
-    out["efficiency_initial"] = efficiency(out["crlb_initial_deg"], out["rms_initial_deg"])
-    out["efficiency_heading"] = efficiency(out["crlb_heading_deg"], out["rms_heading_deg"])
+    out["crlb_initial_deg"] = rms_bound(group["crlb_initial_heading_deg"])
+    out["crlb_heading_deg"] = rms_bound(group["crlb_heading_deg"])
+    j0 = group["bound_initial_deg"] if "bound_initial_deg" in group else group["crlb_initial_heading_deg"]
+    j1 = group["bound_heading_deg"] if "bound_heading_deg" in group else group["crlb_heading_deg"]
+    out["bound_initial_deg"] = rms_bound(j0)
+    out["bound_heading_deg"] = rms_bound(j1)
+    kinds = sorted(set(group["bound_kind"])) if "bound_kind" in group else ["unaided"]
+    out["bound_kind"] = "/".join(k for k in kinds if k) or "unaided"
+    out["efficiency_initial"] = efficiency(out["bound_initial_deg"], out["rms_initial_deg"])
+    out["efficiency_initial_lo"], out["efficiency_initial_hi"] = efficiency_ci(e0, j0, **kw)
+    out["efficiency_heading"] = efficiency(out["bound_heading_deg"], out["rms_heading_deg"])
+    out["efficiency_heading_lo"], out["efficiency_heading_hi"] = efficiency_ci(e1, j1, **kw)
+    out["efficiency_initial_unaided"] = efficiency(out["crlb_initial_deg"], out["rms_initial_deg"])
     for col, name in (("nees", "nees"), ("nees_initial", "nees_initial")):
         s = nees_summary(group[col], level)
         out[f"{name}_mean"], out[f"{name}_lo"], out[f"{name}_hi"] = s["nees_mean"], s["nees_lo"], s["nees_hi"]

@@ -2,9 +2,8 @@
 
 The unit of work is one (grid point, seed): the scenario is generated once, its Cramér–Rao bound
 computed once, and every estimator of the campaign whose run key is not yet in the store runs on
-that same data (``execute_unit``). Estimators get ``truth.sensor`` (the spec's sensor model) as their
-noise model and never the truth. An exception inside an estimator is caught and recorded in its rows
-(failed=True, error="Type: message"); it never stops the campaign.
+that same data (compare.execute). Estimators get the sensor model's priors as their noise model and
+never the truth.
 
 Executors (``executor=``):
 
@@ -35,186 +34,15 @@ import warnings
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-import numpy as np
 
-from . import allocator
-from .campaign import Campaign, CampaignError, Unit, aiding_uniform, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
-from .metrics import run_metrics, summarize
+from .campaign import Campaign, CampaignError, Unit, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
+from .execute import _err, execute_unit  # noqa: F401 (execute_unit re-exported)
+from .metrics import summarize
 from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning
 
 EXECUTORS = ("serial", "processes", "dask")
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
-MAX_ERROR_CHARS = 500
 IN_FLIGHT_PER_WORKER = 2
-
-
-# ---------------------------------------------------------------------------------------------------
-# one unit of work (runs in a worker)
-def execute_unit(unit: Unit) -> list[tuple[str, dict, list[str]]]:
-    """Generate the unit's scenario once, run every task on it. → [(key, columns, grid_keys)]."""
-    allocator.tune()
-    from estimators import registry
-    from scenarios import ScenarioSpec, generate
-    from scenarios.crlb import heading_bound
-
-    from .truthfile import bound_model
-
-    times = np.asarray(unit.eval_times, dtype=float)
-    m = times.size
-    try:
-        spec = ScenarioSpec.from_mapping(unit.spec, where="scenario")
-        record, truth = generate(spec, run_seed(unit.root_seed, unit.spec, unit.seed_index))
-    except Exception as e:
-        msg = _err(e, "scenario: ")
-        return [(t.key, _rows(unit, t, times, None, None, None, msg), list(unit.point)) for t in unit.tasks]
-    crlb0 = crlb1 = np.full(m, np.nan)
-    model = bound_model(truth)
-    if model is None:
-        crlb0 = crlb1 = np.full(m, np.inf)
-    else:
-        try:
-            b = heading_bound(truth, model=model, eval_times=times, bin_s=unit.bound_bin_s)
-            crlb0, crlb1 = np.degrees(b.initial), np.degrees(b.current)
-        except Exception:
-            pass  # the bound stays NaN; the runs still count
-    ctx = {
-        "true_heading": truth.heading_at(times),
-        "true_initial_heading": truth.heading0,
-        "true_gyro_bias": truth.gyro_bias_at(times),
-        "gyro_axes": tuple(truth.sensor.gyro.present),
-        "crlb0": crlb0,
-        "crlb1": crlb1,
-    }
-    u_aid = aiding_uniform(unit.root_seed, unit.spec, unit.seed_index)
-    out = []
-    for task in unit.tasks:
-        cfg = task.estimator
-        params = dict(cfg.given)
-        aid = np.nan
-        if cfg.initial_heading_error_deg is not None:
-            e = cfg.initial_heading_error_deg
-            aid = float(_wrap_deg(np.degrees(truth.heading0) + e * u_aid))
-            params["initial_heading_deg"] = aid
-            params["initial_heading_sigma_deg"] = e
-        try:
-            est = registry.make(cfg.name, **params)
-            res = est.align(record, truth.latitude, truth.sensor, times)
-            cols = _rows(unit, task, times, res, ctx, aid, "")
-        except Exception as e:
-            cols = _rows(unit, task, times, None, ctx, aid, _err(e))
-        out.append((task.key, cols, list(unit.point)))
-    return out
-
-
-def _wrap_deg(a):
-    w = np.mod(a + 180.0, 360.0) - 180.0
-    return 180.0 if w == -180.0 else w
-
-
-def _err(e: BaseException, prefix: str = "") -> str:
-    msg = " ".join(f"{type(e).__name__}: {e}".split())
-    return (prefix + msg)[:MAX_ERROR_CHARS]
-
-
-def _grid_value(v):
-    if isinstance(v, (list, tuple, dict)):
-        return canonical_json(v)
-    return v
-
-
-def _rows(unit: Unit, task, times, res, ctx, aid, error: str) -> dict:
-    """The columns (compare.store schema) of one run: one row per evaluation time."""
-    m = times.size
-    nan = np.full(m, np.nan)
-    cfg = task.estimator
-    cols: dict = {
-        "campaign": [unit.campaign] * m,
-        "point": [unit.point_json] * m,
-        "estimator": [cfg.label] * m,
-        "seed_index": [unit.seed_index] * m,
-        "t_s": times.tolist(),
-        "key": [task.key] * m,
-    }
-    for g, v in unit.point.items():
-        cols[g] = [_grid_value(v)] * m
-    cols.update(
-        {
-            "estimator_name": [cfg.name] * m,
-            "estimator_version": [cfg.version] * m,
-            "params": [canonical_json(cfg.params)] * m,
-            "initial_heading_error_deg": [cfg.initial_heading_error_deg if cfg.initial_heading_error_deg is not None else np.nan] * m,
-            "aid_heading_deg": [aid if aid is not None else np.nan] * m,
-            "scenario": [canonical_json(unit.spec)] * m,
-            "seed": [canonical_json(unit.seed_identity)] * m,
-        }
-    )
-    deg = np.degrees
-    if ctx is not None:
-        cols["heading_true_deg"] = deg(ctx["true_heading"])
-        cols["initial_heading_true_deg"] = np.full(m, deg(ctx["true_initial_heading"]))
-        cols["crlb_heading_deg"] = np.asarray(ctx["crlb1"], dtype=float)
-        cols["crlb_initial_heading_deg"] = c0 = np.asarray(ctx["crlb0"], dtype=float)
-        e = cfg.initial_heading_error_deg
-        with np.errstate(divide="ignore"):
-            cols["crlb_initial_heading_aided_deg"] = c0 if e is None else 1.0 / np.sqrt(1.0 / c0**2 + 1.0 / e**2)
-    else:
-        for c in ("heading_true_deg", "initial_heading_true_deg", "crlb_heading_deg", "crlb_initial_heading_deg", "crlb_initial_heading_aided_deg"):
-            cols[c] = nan
-    if res is not None:
-        mt = run_metrics(
-            times,
-            res.heading,
-            res.heading_sigma,
-            res.initial_heading,
-            res.initial_heading_sigma,
-            res.gyro_bias,
-            res.wall_time,
-            true_heading=ctx["true_heading"],
-            true_initial_heading=ctx["true_initial_heading"],
-            true_gyro_bias=ctx["true_gyro_bias"],
-            gyro_axes=ctx["gyro_axes"],
-            threshold_deg=unit.threshold_deg,
-        )
-        bs = np.asarray(res.gyro_bias_sigma, dtype=float).reshape(m, 3) * (180.0 / np.pi * 3600.0)
-        cols["heading_est_deg"] = deg(res.heading)
-        cols["initial_heading_est_deg"] = deg(res.initial_heading)
-        for c in ("heading_err_deg", "heading_sigma_deg", "initial_heading_err_deg", "initial_heading_sigma_deg", "nees", "nees_initial"):
-            cols[c] = mt[c]
-        for i, a in enumerate("xyz"):
-            cols[f"bias_err_deg_h_{a}"] = mt[f"bias_err_deg_h_{a}"]
-            cols[f"bias_sigma_deg_h_{a}"] = bs[:, i]
-        cols["bias_remaining_pct"] = mt["bias_remaining_pct"]
-        cols["converged"] = mt["converged"]
-        cols["converged_initial"] = mt["converged_initial"]
-        cols["failed"] = mt["failed"]
-        cols["wall_time_s"] = mt["wall_time_s"]
-        cols["real_time_factor"] = mt["real_time_factor"]
-    else:
-        for c in (
-            "heading_est_deg",
-            "initial_heading_est_deg",
-            "heading_err_deg",
-            "heading_sigma_deg",
-            "initial_heading_err_deg",
-            "initial_heading_sigma_deg",
-            "nees",
-            "nees_initial",
-            "bias_err_deg_h_x",
-            "bias_err_deg_h_y",
-            "bias_err_deg_h_z",
-            "bias_sigma_deg_h_x",
-            "bias_sigma_deg_h_y",
-            "bias_sigma_deg_h_z",
-            "bias_remaining_pct",
-            "wall_time_s",
-            "real_time_factor",
-        ):
-            cols[c] = nan
-        cols["converged"] = np.zeros(m, dtype=bool)
-        cols["converged_initial"] = np.zeros(m, dtype=bool)
-        cols["failed"] = np.ones(m, dtype=bool)
-    cols["error"] = [error] * m
-    return cols
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -373,6 +201,7 @@ class RunStats:
         self.planned = 0
         self.stored = 0
         self.computed = 0
+        self.recomputed_stale = 0  # computed runs that replace a stored row made by other code
         self.lost = 0
         self.lost_messages: list[str] = []
         self.elapsed_s = 0.0
@@ -412,6 +241,7 @@ def run_campaign(
     all_keys = camp.keys(quick)
     st.planned = len(all_keys)
     done = store.scan(set(all_keys), retire=True)
+    stale_ids = store.retired_run_ids(set(camp.run_ids(quick)))
     st.stored = len(done)
     todo = st.planned - st.stored
 
@@ -440,6 +270,7 @@ def run_campaign(
                 for key, cols, grid_keys in res:
                     store.write(key, cols, grid_keys)
                     st.computed += 1
+                    st.recomputed_stale += cols["run_id"][0] in stale_ids
             if bar is not None:
                 bar.update(len(u.tasks))
     except KeyboardInterrupt:
@@ -524,7 +355,7 @@ def run_command(args) -> int:
     n = camp.n_runs(quick)
     print(
         f"{camp.name}: {st.planned} runs ({len(camp.points)} point(s) x {n} seed(s) x {len(camp.estimators)} estimator(s)); "
-        f"{st.computed} computed, {st.stored} already stored; {executor} executor, {st.elapsed_s:.1f} s; results in {Path(results) / camp.name}"
+        f"{st.computed} computed, {st.stored} already stored ({st.recomputed_stale} of the computed replace rows made by other code); {executor} executor, {st.elapsed_s:.1f} s; results in {Path(results) / camp.name}"
     )
     print(summary_table(df, order=[e.label for e in camp.estimators]))
     if st.lost:

@@ -24,11 +24,17 @@ seed_index                       int64     run index within the point, 0 .. runs
 t_s                              float64   evaluation time, s from the record start
 key                              string    the run's content key (= file name)
 <grid key> …                     any       one column per grid key with this point's value (lists as JSON)
-estimator_name                   string    registry name ("lm", "ekf", …)
+run_id                           string    the run's identity without the code (compare.campaign)
+estimator_name                   string    registry name
 estimator_version                string    the estimator class's ``version``
+estimator_family                 string    its declared family: smoother, filter or analytic
 params                           string    JSON of the resolved hyper-parameters (defaults filled in)
-initial_heading_error_deg        float64   aiding half-width e given to filters (NaN: no aiding)
-aid_heading_deg                  float64   the initial heading handed to the estimator (truth + U(−e, e)), NaN: none
+code                             string    JSON of the code fingerprints (compare.fingerprint) in the key
+initial_heading_error_deg        float64   aid scale e (NaN: no aid; compare.aiding)
+aid_distribution                 string    the aid's draw: normal N(0, e²), uniform U(−e, e), fixed ±e ("": none)
+aid_sigma_deg                    float64   the σ declared to the estimator with the aid
+aid_draw_sigma_deg               float64   the σ of the draw (e, e/√3, e): what the aided bound uses
+aid_heading_deg                  float64   the initial heading handed to the estimator, NaN: none
 scenario                         string    JSON of the full scenario spec (scenarios.ScenarioSpec.to_dict)
 seed                             string    JSON of the seed identity {root, spawn_key}
 heading_true_deg                 float64   true heading at t_s
@@ -41,15 +47,20 @@ initial_heading_err_deg          float64   wrapped error of the initial heading
 initial_heading_sigma_deg        float64   its 1σ
 crlb_heading_deg                 float64   Cramér–Rao bound (1σ) on the heading at t_s (inf: unobservable)
 crlb_initial_heading_deg         float64   bound on the initial heading given the data up to t_s
-crlb_initial_heading_aided_deg   float64   the same with the aiding prior N(·, e²) of an aided filter added
-                                           (exact for the initial heading: (1/crlb² + 1/e²)^−½); = crlb
-                                           without aiding. An aided filter can beat the unaided bound.
+crlb_initial_heading_aided_deg   float64   the same with the aid's draw as a Gaussian prior: (1/crlb² + 1/σ_draw²)^−½;
+                                           = crlb without aiding. An aided estimator can beat the unaided bound.
+crlb_initial_heading_known_rotation_deg    the bound when the relative rotation is known (a platform known not
+                                 float64   to turn): computed when an estimator of the unit assumes "static"
+bound_initial_deg                float64   the bound this run is judged against (its aid, its assumptions)
+bound_heading_deg                float64   the same for the heading at t_s
+bound_kind                       string    unaided, aided, known-rotation or known-rotation+aided
 nees, nees_initial               float64   err²/σ² (NaN when σ is not finite)
 bias_err_deg_h_x/_y/_z           float64   estimated − true gyro bias at t_s (NaN for an absent axis)
 bias_sigma_deg_h_x/_y/_z         float64   the estimator's 1σ on the bias
 bias_remaining_pct               float64   100·|b̂_h − b_h|/|b_h| over the horizontal gyro axes (paper Fig. 5)
 converged, converged_initial     bool      |err| ≤ 3σ and ≤ the campaign's threshold (current / initial)
-failed                           bool      raised, non-finite, or the current heading did not converge
+failed                           bool      gross error: raised, non-finite, or |err| > 5 × the judged bound
+                                           (initial or current heading; compare.metrics.judged_failure)
 error                            string    the exception ("Type: message") when the estimator raised, else ""
 wall_time_s                      float64   estimator wall time up to t_s (not deterministic)
 real_time_factor                 float64   t_s / wall_time_s (not deterministic)
@@ -86,10 +97,16 @@ LEAD_COLUMNS = [
     ("key", pa.string()),
 ]
 TAIL_COLUMNS = [
+    ("run_id", pa.string()),
     ("estimator_name", pa.string()),
     ("estimator_version", pa.string()),
+    ("estimator_family", pa.string()),
     ("params", pa.string()),
+    ("code", pa.string()),
     ("initial_heading_error_deg", pa.float64()),
+    ("aid_distribution", pa.string()),
+    ("aid_sigma_deg", pa.float64()),
+    ("aid_draw_sigma_deg", pa.float64()),
     ("aid_heading_deg", pa.float64()),
     ("scenario", pa.string()),
     ("seed", pa.string()),
@@ -104,6 +121,10 @@ TAIL_COLUMNS = [
     ("crlb_heading_deg", pa.float64()),
     ("crlb_initial_heading_deg", pa.float64()),
     ("crlb_initial_heading_aided_deg", pa.float64()),
+    ("crlb_initial_heading_known_rotation_deg", pa.float64()),
+    ("bound_initial_deg", pa.float64()),
+    ("bound_heading_deg", pa.float64()),
+    ("bound_kind", pa.string()),
     ("nees", pa.float64()),
     ("nees_initial", pa.float64()),
     ("bias_err_deg_h_x", pa.float64()),
@@ -239,6 +260,22 @@ class ResultsStore:
                 os.replace(entry.path, self.path(key))
             done.add(key)
         return done
+
+    def retired_run_ids(self, run_ids) -> set[str]:
+        """The run identities among ``run_ids`` held by retired (``*.stale``) files: rows of those runs
+        made by other code (or an earlier configuration), which the campaign now recomputes."""
+        if not self.dir.is_dir():
+            return set()
+        wanted, found = set(run_ids), set()
+        for entry in os.scandir(self.dir):
+            if not entry.name.endswith(SUFFIX + STALE):
+                continue
+            try:
+                col = pq.read_table(entry.path, columns=["run_id"]).column("run_id")
+                found.update(x for x in col.unique().to_pylist() if x in wanted)
+            except Exception:  # a file of an older schema (no run_id) or unreadable: not counted
+                continue
+        return found
 
     def load(self, keys=None) -> pd.DataFrame:
         return _load_dir(self.dir, keys)

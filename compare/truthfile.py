@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.crlb import heading_bound
+from scenarios.crlb import bound_model, heading_bound  # noqa: F401 (bound_model re-exported)
 from scenarios.logio import atomic_write_text
 from scenarios.record import Truth
 
@@ -15,15 +15,6 @@ from scenarios.record import Truth
 def truth_path(log_path) -> Path:
     p = Path(log_path)
     return p.with_name(p.stem + ".truth.json") if p.suffix else p.with_name(p.name + ".truth.json")
-
-
-def bound_model(truth: Truth) -> str | None:
-    g = truth.sensor.gyro.present
-    if all(g):
-        return "spatial"
-    if g[0] and g[2]:
-        return "planar"
-    return None
 
 
 def truth_document(truth: Truth, seed) -> dict:

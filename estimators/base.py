@@ -27,6 +27,12 @@ from scenarios.sensors import SensorModel
 from scenarios.units import wrap_angle
 
 MODELS = ("spatial", "planar")
+# what an estimator is, for the reports' reading: "smoother" (relinearises over the whole record),
+# "filter" (recursive, marginalises the past), "analytic" (closed form on window means)
+FAMILIES = ("smoother", "filter", "analytic")
+# information an estimator may assume beyond the data and the noise model; each has its own bound
+# ("static": the platform does not turn — judged against the known-rotation bound)
+ASSUMPTIONS = ("static",)
 POLE_MARGIN_DEG = 1.0  # within this of a pole the horizontal Earth rate vanishes: heading unobservable
 
 
@@ -141,6 +147,12 @@ class Estimator:
     models: ClassVar[tuple[str, ...]] = ("spatial",)
     summary: ClassVar[str] = ""
     online: ClassVar[bool] = False
+    family: ClassVar[str] = "smoother"
+    # accepts an initial heading (hyper-parameters initial_heading_deg, initial_heading_sigma_deg)
+    takes_aid: ClassVar[bool] = False
+    assumes: ClassVar[tuple[str, ...]] = ()
+    # hyper-parameter name → constraint (estimators.params): checked by campaigns and the kit
+    param_constraints: ClassVar[dict[str, Any]] = {}
     # scenario tags this estimator is known to fail on, with the reason (the conformance kit and the
     # scenario matrix treat these as declared expected failures): "rotating", "single-gyro", …
     expected_failures: ClassVar[dict[str, str]] = {}
@@ -148,8 +160,19 @@ class Estimator:
     # --- scikit-learn style parameters -------------------------------------------------------
     @classmethod
     def _param_names(cls) -> list[str]:
+        if cls.__init__ is object.__init__:  # no __init__: no hyper-parameters
+            return []
         sig = inspect.signature(cls.__init__)
         return [p.name for p in sig.parameters.values() if p.name != "self" and p.kind == p.KEYWORD_ONLY]
+
+    @classmethod
+    def check_params(cls, params: dict) -> str | None:
+        """The first declared constraint ``params`` violate, as "NAME: expected …, got …"; None if all hold."""
+        for k, v in params.items():
+            c = cls.param_constraints.get(k)
+            if c is not None and not c(v):
+                return f"{k}: expected {c.describe()}, got {v!r}"
+        return None
 
     def get_params(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self._param_names()}
@@ -192,7 +215,8 @@ class Estimator:
             raise UnsupportedInput(f"the spatial model needs three gyro axes; this record has {_axes_str(axes)} (try model='planar')")
         if model == "planar" and not (axes[0] and axes[2]):
             raise UnsupportedInput(f"the planar model needs the x (horizontal) and z (yaw) gyros; this record has {_axes_str(axes)}")
-        problem = Problem(record=record, latitude=float(latitude), sensor=sensor, eval_times=times, model=model)
+        # truth firewall: an estimator sees the noise model's priors, never a realised bias or scale error
+        problem = Problem(record=record, latitude=float(latitude), sensor=sensor.prior(), eval_times=times, model=model)
         est = self._align(problem)
         return self._checked(est, times)
 

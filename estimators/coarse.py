@@ -18,6 +18,7 @@ import numpy as np
 from scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
 from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
 
+from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 
 
@@ -31,6 +32,9 @@ class Coarse(Estimator):
     models = ("spatial",)
     summary = "analytic static alignment: levelling from mean specific force, heading from the levelled mean gyro (eq. 1)"
     online = True
+    family = "analytic"
+    assumes = ("static",)  # the mean gyro vector is the Earth rate only if the platform does not turn
+    param_constraints = {"window_s": P.Interval(0.0, 86400.0, none_ok=True, open_lo=True, unit="s")}
     expected_failures = {"rotating": "assumes a static platform: any turn during the window corrupts the mean gyro vector"}
 
     def __init__(self, *, window_s=None):

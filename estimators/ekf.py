@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, rts_smoother
 
+from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 from .filter_models import (
     PlanarModel,
@@ -162,6 +163,16 @@ def rts_initial(model, store: _Store, k_end: int):
 class _FilterBase(Estimator):
     version = "1.1"
     models = ("spatial", "planar")
+    family = "filter"
+    takes_aid = True
+    param_constraints = {
+        "model": P.MODEL,
+        "compensation": P.COMPENSATION,
+        "bin_s": P.BIN_S,
+        **P.AIDING,
+        "process_noise_scale": P.Interval(0.0, 1e12, open_lo=True),
+        "heading_hypotheses": P.Interval(1, 64, integer=True),
+    }
 
     def __init__(
         self,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
@@ -33,6 +34,18 @@ class ISAM2Smoother(Estimator):
     version = "1.3"
     models = ("spatial",)
     online = True
+    family = "smoother"
+    param_constraints = {
+        "compensation": P.COMPENSATION,
+        "bin_s": P.BIN_S,
+        "relinearize_threshold": P.Interval(0.0, 1.0, open_lo=True),
+        "relinearize_skip": P.Interval(1, 10000, integer=True),
+        "check_every_s": P.Interval(0.0, 86400.0, open_lo=True, unit="s"),
+        "settle_sigma_deg": P.Interval(0.0, 180.0, open_lo=True, unit="deg"),
+        "heading_grid": P.HEADING_GRID,
+        "coarse_bin_s": P.COARSE_BIN_S,
+        "extra_iterations": P.Interval(0, 100, integer=True),
+    }
     summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
 
     def __init__(

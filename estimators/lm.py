@@ -27,6 +27,7 @@ import numpy as np
 
 from scenarios.earth import heading_from_matrix, heading_jacobian_body
 
+from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
@@ -169,6 +170,17 @@ class LevenbergMarquardt(Estimator):
     name = "lm"
     version = "1.3"
     models = ("spatial", "planar")
+    family = "smoother"
+    param_constraints = {
+        "model": P.MODEL,
+        "compensation": P.COMPENSATION,
+        "bin_s": P.BIN_S,
+        "starts": P.Interval(1, 64, integer=True),
+        "heading_grid": P.HEADING_GRID,
+        "coarse_bin_s": P.COARSE_BIN_S,
+        "max_iterations": P.MAX_ITERATIONS,
+        "settle_sigma_deg": P.Interval(0.0, 180.0, open_lo=True, unit="deg"),
+    }
     summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), global heading search"
 
     def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, heading_grid=36, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):

@@ -119,6 +119,16 @@ def _eval_nodes(truth_time, nodes, eval_times):
     return np.clip(k, 0, nodes.size - 1)
 
 
+def bound_model(truth: Truth) -> str | None:
+    """The measurement model a truth's gyro axes allow: "spatial" (triad), "planar" (x and z), else None."""
+    g = truth.sensor.gyro.present
+    if all(g):
+        return "spatial"
+    if g[0] and g[2]:
+        return "planar"
+    return None
+
+
 def heading_bound(
     truth: Truth,
     sensor: SensorModel | None = None,

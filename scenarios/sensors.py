@@ -49,6 +49,10 @@ class TriadErrors:
         q = 2.0 * np.asarray(self.instability) ** 2 / np.where(tau > 0, tau, np.inf)
         return q + np.asarray(self.random_walk) ** 2
 
+    def prior(self) -> "TriadErrors":
+        """The same triad as a noise model of priors only: no fixed (realised) bias, no scale error."""
+        return replace(self, bias=None, scale_factor=(0.0, 0.0, 0.0))
+
     def with_axes(self, present) -> "TriadErrors":
         return replace(self, present=tuple(bool(p) for p in present))
 
@@ -61,6 +65,14 @@ class SensorModel:
     gyro: TriadErrors
     accel: TriadErrors
     source: str = ""
+
+    def prior(self) -> "SensorModel":
+        """What an estimator may know: the grade's densities and bias σ, never a realised error value.
+
+        A spec that fixes a bias (or a scale error) and one that draws it from the same σ give the same
+        prior model.
+        """
+        return replace(self, gyro=self.gyro.prior(), accel=self.accel.prior())
 
     def to_dict(self) -> dict:
         """JSON-ready description in edge units (°/h, °/√h, mg, m/s/√h)."""

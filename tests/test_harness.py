@@ -99,8 +99,8 @@ def test_campaign_validation_names_the_key_path(tmp_path, snippet, pattern):
 @pytest.mark.parametrize(
     "est,pattern",
     [
-        ('name = "lm"\nparams = { bin_s = "x" }', r"^c\.toml: estimator\[1\]\.params\.bin_s: expected a number in \[0\.01, 60\], got 'x'$"),
-        ('name = "lm"\nparams = { bin_s = 600 }', r"estimator\[1\]\.params\.bin_s: expected a number in \[0\.01, 60\], got 600"),
+        ('name = "lm"\nparams = { bin_s = "x" }', r"^c\.toml: estimator\[1\]\.params\.bin_s: expected a number in \[0\.01, 60\] s, got 'x'$"),
+        ('name = "lm"\nparams = { bin_s = 600 }', r"estimator\[1\]\.params\.bin_s: expected a number in \[0\.01, 60\] s, got 600"),
         ('name = "lm"\nparams = { binsize = 1 }', r"estimator\[1\]\.params\.binsize: unknown hyper-parameter of 'lm'"),
         ('name = "lm"\nparams = { starts = 1.5 }', r"estimator\[1\]\.params\.starts: expected an integer"),
         ('name = "nosuch"', r"estimator\[1\]\.name: unknown estimator 'nosuch'"),
@@ -288,7 +288,7 @@ def test_cli_run_writes_rows_and_prints_a_summary(tmp_path):
     "text,needle",
     [
         (TINY.format(runs=1).replace("duration_s = 20", "duration_s = 'long'"), "c.toml: scenario.duration_s: expected a duration"),
-        (TINY.format(runs=1) + '[[estimator]]\nname = "lm"\nparams = { bin_s = "x" }\n', "c.toml: estimator[2].params.bin_s: expected a number in [0.01, 60], got 'x'"),
+        (TINY.format(runs=1) + '[[estimator]]\nname = "lm"\nparams = { bin_s = "x" }\n', "c.toml: estimator[2].params.bin_s: expected a number in [0.01, 60] s, got 'x'"),
         ("[campaign\n", "c.toml: not valid TOML"),
     ],
 )

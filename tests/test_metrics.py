@@ -110,7 +110,7 @@ def test_aggregates_hand_values():
     assert M.failure_rate([True, False, False, False]) == 0.25
     assert M.efficiency(0.5, 1.0) == 0.5
     assert math.isnan(M.efficiency(np.inf, 1.0))
-    assert M.mean_bound([0.1, 0.3]) == pytest.approx(0.2)
+    assert M.rms_bound([0.1, 0.3]) == pytest.approx(np.sqrt(0.05))
 
 
 def test_bootstrap_is_deterministic_and_brackets_the_statistic():

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from compare.metrics import chi2_band, mean_bound, rms, summarize
+from compare.metrics import chi2_band, rms, rms_bound, summarize
 
 N_BOOT = 400  # bootstrap resamples for the confidence intervals in figures and tables
 
@@ -47,7 +47,7 @@ def stats(df: pd.DataFrame, by, at: str = "all", n_boot: int = N_BOOT) -> pd.Dat
     extra = []
     for keys, g in df.groupby(by + ["t_s"], sort=True, dropna=False):
         keys = keys if isinstance(keys, tuple) else (keys,)
-        ca = mean_bound(g["crlb_initial_heading_aided_deg"])
+        ca = rms_bound(g["crlb_initial_heading_aided_deg"])
         extra.append(
             {
                 **dict(zip(by + ["t_s"], keys)),
