@@ -19,6 +19,20 @@ EXIT_USAGE = 2
 UNOBSERVABLE_DEG = 30.0  # a heading 1σ beyond this is reported as "not observable from these data"
 DEFAULT_GYRO_BIAS_PRIOR_DEG_H = 10.0
 DEFAULT_ACCEL_BIAS_PRIOR_MG = 1.0
+MAX_LATITUDE_DEG = 89.0  # align and simulate: nearer a pole the horizontal Earth rate is too small for a heading
+_POLE = "within 1 deg of a pole the horizontal Earth rate (cos latitude) vanishes and heading is unobservable"
+_SIM_FLAGS = {
+    "motion": "--motion",
+    "yaw_rate_deg_s": "--yaw-rate",
+    "bandwidth": "--bandwidth",
+    "tilt_deg": "--tilt",
+    "grade": "--grade",
+    "latitude_deg": "--latitude",
+    "heading_deg": "--heading",
+    "duration_s": "--duration",
+    "rate_hz": "--rate-hz",
+    "gyro_axes": "--gyro-axes",
+}
 
 
 class CLIError(Exception):
@@ -47,6 +61,7 @@ def _float_in(lo, hi, what):
 def cmd_simulate(a) -> int:
     from scenarios import ScenarioSpec, generate
     from scenarios.logio import write_log
+    from scenarios.spec import SpecError
 
     from .truthfile import truth_document, truth_path, write_truth
 
@@ -66,10 +81,25 @@ def cmd_simulate(a) -> int:
         "gyro_axes": a.gyro_axes,
     }
     data.update({k: v for k, v in flags.items() if v is not None})
-    spec = ScenarioSpec.from_mapping(data, where=a.spec or "simulate")
+    where = a.spec or "simulate"
+    given = {k for k, v in flags.items() if v is not None}
+    try:
+        spec = ScenarioSpec.from_mapping(data, where=where)
+    except SpecError as e:  # name the flag the user typed, not the spec key it fills
+        msg = str(e)
+        for k in given:
+            msg = msg.replace(f"{where}.{k}:", f"simulate: {_SIM_FLAGS[k]}:")
+        raise CLIError(msg) from None
+    if abs(spec.latitude_deg) > MAX_LATITUDE_DEG:
+        src = "--latitude" if "latitude_deg" in given else f"{where}: latitude_deg"
+        raise CLIError(
+            f"simulate: {src} {spec.latitude_deg:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg"
+        )
     out = Path(a.output)
     if out.suffix.lower() not in (".csv", ".parquet", ".pq"):
         raise CLIError(f"{out}: expected an output path ending in .csv or .parquet")
+    if not out.resolve().parent.is_dir():  # before minutes of simulation, not after
+        raise CLIError(f"{out}: the directory {out.parent} does not exist; create it or choose another output path")
     record, truth = generate(spec, a.seed)
     doc = truth_document(truth, a.seed)  # everything computed before anything is written
     write_log(record, out, frame=a.frame, increments=a.increments)
@@ -126,10 +156,12 @@ def cmd_align(a) -> int:
     from estimators import registry
     from estimators.base import UnsupportedInput
     from scenarios import units as u
+    from estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
+    from scenarios import plausibility
     from scenarios.logio import read_log
 
-    if abs(a.latitude) > 89.0:
-        raise CLIError(f"align: --latitude {a.latitude:g}: within 1 deg of a pole the horizontal Earth rate vanishes and heading is unobservable")
+    if abs(a.latitude) > MAX_LATITUDE_DEG:
+        raise CLIError(f"align: --latitude {a.latitude:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg")
     params = {}
     if a.bin is not None:
         params["bin_s"] = a.bin
@@ -139,26 +171,42 @@ def cmd_align(a) -> int:
     est = registry.make(name, **params)
     if "bin_s" in est.get_params() and a.bin is not None and not (0.01 <= a.bin <= 60):
         raise CLIError(f"align: --bin {a.bin:g}: expected a bin length in [0.01, 60] s")
-    record = read_log(a.log, frame=a.frame, increments=a.increments, gyro_units=a.gyro_units)
+    record = read_log(
+        a.log, frame=a.frame, increments=a.increments, gyro_units=a.gyro_units,
+        time_units=a.time_units, allow_long=a.allow_long, on_warning=_warn,
+    )
     bin_s = est.get_params().get("bin_s", 0.0) or 0.0
     if record.duration < max(bin_s, 2 * record.dt):
         raise CLIError(f"{a.log}: the log spans {record.duration:.3g} s, shorter than one bin of {bin_s:g} s")
     sensor = _align_sensor(a, record)
+    if a.grade or a.gyro_bias_sigma is not None:  # a stated bias bound: the gyros must show the Earth rate
+        for f in plausibility.check_earth_rate(record.time, record.gyro, record.gyro_axes, sensor.gyro.bias_sigma, sensor.gyro.noise_density):
+            raise CLIError(f"{a.log}: {f.message}")
+    budget = expected_seconds(record.n, record.duration, bin_s)
     try:
-        e = est.align(record, np.radians(a.latitude), sensor)
+        with run_deadline(budget, f"{a.log}: {name} on {record.n} samples over {record.duration:.6g} s"):
+            e = est.align(record, np.radians(a.latitude), sensor)
     except UnsupportedInput as err:
         raise CLIError(f"{a.log}: {name}: {err}") from None
+    except DeadlineExceeded as err:
+        raise CLIError(str(err)) from None
     last = e.last()
     deg = np.degrees
     sig0, sig = deg(last["initial_heading_sigma"]), deg(last["heading_sigma"])
     observable = bool(np.isfinite(sig0) and sig0 <= UNOBSERVABLE_DEG)
-    msg = (
-        "heading determined from the Earth rate"
-        if observable
-        else f"heading is not observable from these data (1-sigma {sig0:.3g} deg > {UNOBSERVABLE_DEG:g} deg): "
-        "the gyros cannot separate the Earth rate from their bias; a longer record, rotation (carousel/maytag) "
-        "or a better gyro would help"
-    )
+    if observable:
+        msg = "heading determined from the Earth rate"
+    elif "motion_detected_rad" in e.info:  # a static-only estimator on a turning log: rotating more will not help
+        msg = (
+            f"heading is not observable by {name} (1-sigma {sig0:.3g} deg > {UNOBSERVABLE_DEG:g} deg): it assumes a "
+            f"static platform and this log turns; use an estimator that models the rotation (--estimator {registry.DEFAULT})"
+        )
+    else:
+        msg = (
+            f"heading is not observable from these data (1-sigma {sig0:.3g} deg > {UNOBSERVABLE_DEG:g} deg): "
+            "the gyros cannot separate the Earth rate from their bias; a longer record, rotation (carousel/maytag) "
+            "or a better gyro would help"
+        )
     res = {
         "estimator": name,
         "heading_deg": float(deg(last["heading"])),
@@ -184,6 +232,10 @@ def cmd_align(a) -> int:
         print(f"  gyro bias        [{b}] deg/h")
         print(f"  {msg}")
     return 0
+
+
+def _warn(msg: str) -> None:
+    print(f"northbench: warning: {' '.join(str(msg).split())}", file=sys.stderr, flush=True)
 
 
 def _finite_or_none(x):
@@ -265,12 +317,14 @@ def build_parser() -> argparse.ArgumentParser:
     al = sub.add_parser("align", help="align (find heading) on an IMU log")
     al.add_argument("log", help="IMU log (.csv or .parquet): time, gyro_x..z (rad/s), accel_x..z (m/s^2)")
     al.add_argument("--latitude", required=True, type=_float_in(-90, 90, "a latitude in degrees"), help="latitude, deg")
-    al.add_argument("--estimator", help="estimator name (northbench list estimators); default the best smoother")
+    al.add_argument("--estimator", help="estimator name (northbench list estimators); default isam2")
     al.add_argument("--bin", type=_float_in(0.01, 60, "a bin length in seconds"), help="preintegral bin length, s")
     al.add_argument("--compensation", choices=["exact", "zeroth"], help="Earth-rate compensation")
     al.add_argument("--frame", default="FRD", help="body frame of the log: FRD, RFU or FLU")
     al.add_argument("--increments", action="store_true", help="the log holds delta-angles (rad) and delta-velocities (m/s)")
     al.add_argument("--gyro-units", default="rad/s", choices=["rad/s", "deg/s"], help="units of the gyro columns")
+    al.add_argument("--time-units", choices=["s", "ms", "us", "ns"], help="units of the time column (default s; giving s explicitly accepts a rate below 0.5 Hz)")
+    al.add_argument("--allow-long", action="store_true", help="accept a record longer than one day")
     al.add_argument("--grade", help="sensor grade for the noise model (default: noise measured from the log)")
     al.add_argument("--gyro-arw", type=_float_in(0, 1e3, "an angle random walk in deg/rt-h"), help="gyro ARW, deg/rt-h")
     al.add_argument("--gyro-bias-sigma", type=_float_in(0, 1e6, "a bias sigma in deg/h"), help=f"gyro turn-on bias prior 1-sigma, deg/h (default {DEFAULT_GYRO_BIAS_PRIOR_DEG_H:g})")
@@ -305,10 +359,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    # a refused `align --json` still prints one JSON object (with "error"), so programs get an answer
+    json_errors = "--json" in argv and "align" in argv
     allocator.tune()
     try:
         parser = build_parser()
         a = parser.parse_args(argv)
+        json_errors = bool(getattr(a, "json", False)) and getattr(a, "command", None) == "align"
         if not getattr(a, "func", None):
             parser.print_help()
             return EXIT_USAGE
@@ -328,6 +385,8 @@ def main(argv=None) -> int:
         if debug:
             raise
         print(f"northbench: error: {_one_line(e)}", file=sys.stderr)
+        if json_errors:
+            print(json.dumps({"error": _one_line(e)}), flush=True)
         return EXIT_USAGE
 
 

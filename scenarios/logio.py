@@ -563,7 +563,7 @@ def read_log(
     # ---- frame: gravity's axis and sign against the frame claimed
     for f in plaus.check_frame(raw_accel, accel_axes, fname, FRAMES):
         raise _fail(spath, f.message)
-    found += plaus.check_gyro_noise(gyro, gyro_axes, dt, duration, time_units=tunits)
+    found += plaus.check_gyro_noise(gyro, gyro_axes, dt, duration, accel=accel, accel_axes=accel_axes, time_units=tunits)
     for f in found:
         if f.level == "warning":
             warn(f.message)

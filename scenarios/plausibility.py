@@ -23,7 +23,9 @@ Thresholds and their physical reasons
   stated period, σ·√dt. Real gyros span 0.002 (ring laser) to ~1 °/√h (consumer MEMS); at 10 °/√h a
   static gyrocompass at 45° latitude still has a heading 1σ near 1 rad after an hour, so such a
   value means a wrong period (a rate log's implied density scales with √(period)) or a log that
-  cannot give a heading. It is only warned: vibration also raises the scatter.
+  cannot give a heading. It is judged on static windows only (the specific force turns by less
+  than 1° within the window), since a coarsely sampled turning or tilting platform shows its motion
+  in the scatter; it is only warned, since vibration also raises the scatter.
 - Frame: a static or slowly moving unit's specific force points up (−g along the body's down
   axis). An axis is called vertical when it lies within 45° of the specific force in at least 90%
   of the samples: random tilt, slow tilt drift, vibration and vehicle accelerations leave the true
@@ -70,6 +72,7 @@ ARW_WARN_RAD_RT_S = 10.0 * DEG / np.sqrt(HOUR)
 VERTICAL_COS = np.cos(np.radians(45.0))  # an axis within 45° of the specific force is "vertical"
 VERTICAL_FRACTION = 0.9  # ... in at least this fraction of the samples
 EARTH_RATE_BIAS_SIGMAS = 5.0
+STATIC_TURN_RAD = np.radians(1.0)  # a window whose specific force turns less than this is static
 
 
 @dataclass(frozen=True)
@@ -172,12 +175,16 @@ def _windows(n: int, min_len: int = 16, count: int = 20) -> int:
     return max(min_len, n // count)
 
 
-def implied_gyro_arw(gyro: np.ndarray, axes, period: float) -> float:
+def implied_gyro_arw(gyro: np.ndarray, axes, period: float, accel: np.ndarray | None = None, accel_axes=(False,) * 3) -> float:
     """White-noise density (rad/√s) implied at the stated ``period`` (s) by the sample-to-sample
-    scatter of the quietest gyro axis in its quietest window: σ = 1.4826·MAD(Δω)/√2, N = σ·√period.
+    scatter of the quietest gyro axis in its quietest static window: σ = 1.4826·MAD(Δω)/√2,
+    N = σ·√period.
 
     Differences cancel a constant rate (carousel) and slow tilt drift; the minimum over windows and
-    axes skips vibrating or turning stretches and the turning axis. NaN when too short.
+    axes skips vibrating or turning stretches and the turning axis. With a full accelerometer triad
+    (FRD, m/s²) only windows whose mean specific force turns by less than ``STATIC_TURN_RAD`` between
+    their two halves count (a tilting platform sampled coarsely shows its motion, not its noise).
+    NaN when too short or never static.
     """
     g = np.asarray(gyro, dtype=float)[:, np.asarray(axes, dtype=bool)]
     m = _windows(g.shape[0] - 1)
@@ -188,12 +195,24 @@ def implied_gyro_arw(gyro: np.ndarray, axes, period: float) -> float:
     d = d[: k * m].reshape(k, m, -1)
     mad = np.median(np.abs(d - np.median(d, axis=1, keepdims=True)), axis=1)  # (k, axes)
     sigma = 1.4826 * mad / np.sqrt(2.0)
+    if accel is not None and all(accel_axes):
+        a = np.asarray(accel, dtype=float)[1 : 1 + k * m].reshape(k, m, 3)
+        h1, h2 = a[:, : m // 2].mean(axis=1), a[:, m // 2 :].mean(axis=1)
+        with np.errstate(all="ignore"):
+            c = np.sum(h1 * h2, axis=1) / (np.linalg.norm(h1, axis=1) * np.linalg.norm(h2, axis=1))
+        static = np.arccos(np.clip(c, -1.0, 1.0)) < STATIC_TURN_RAD
+        if not static.any():
+            return float("nan")
+        sigma = sigma[static]
     return float(np.min(sigma) * np.sqrt(period))
 
 
-def check_gyro_noise(gyro: np.ndarray, axes, period: float, duration: float, *, time_units: str | None = None) -> list[Finding]:
-    """Warn when the gyro noise implied at the stated period is beyond any gyro worth aligning."""
-    n = implied_gyro_arw(gyro, axes, period)
+def check_gyro_noise(
+    gyro: np.ndarray, axes, period: float, duration: float, *, accel=None, accel_axes=(False,) * 3, time_units: str | None = None
+) -> list[Finding]:
+    """Warn when the gyro noise implied at the stated period (static windows) is beyond any gyro
+    worth aligning."""
+    n = implied_gyro_arw(gyro, axes, period, accel, accel_axes)
     if not (np.isfinite(n) and n > ARW_WARN_RAD_RT_S):
         return []
     to = DEG / np.sqrt(HOUR)
