@@ -20,8 +20,8 @@ def test_readme_plugin_example_passes_the_kit():
     exec(compile(_python_blocks()[0], "README.md", "exec"), ns)
     est = ns["WindowedCompass"]()
     result = check_estimator(est)
-    assert result["check_convergence_rotating"].startswith("expected failure")
-    assert all(v == "passed" for k, v in result.items() if k != "check_convergence_rotating")
+    assert result["check_accuracy_and_honesty_rotating"].startswith("expected failure")
+    assert all(v == "passed" for k, v in result.items() if k != "check_accuracy_and_honesty_rotating")
 
 
 def test_readme_parametrize_snippet_runs():
