@@ -68,6 +68,7 @@ MAX_PERIOD_S = 2.0  # slower than any IMU's output rate (refusal unless time_uni
 COARSE_RATE_HZ = 5.0  # below: legitimate but coarse (warning)
 USUAL_RATE_HZ = (1.0, 40000.0)  # a candidate time unit must give a rate in this band
 LONG_RECORD_S = 86400.0  # longer needs allow_long
+MIN_RECORD_S = 10.0  # a time-unit reading that leaves less than this is no alignment record: not suggested
 ARW_WARN_RAD_RT_S = 10.0 * DEG / np.sqrt(HOUR)
 VERTICAL_COS = np.cos(np.radians(45.0))  # an axis within 45° of the specific force is "vertical"
 VERTICAL_FRACTION = 0.9  # ... in at least this fraction of the samples
@@ -98,13 +99,13 @@ def _span(s: float) -> str:
 def time_unit_candidates(period: float, duration: float | None = None) -> list[tuple[str, float]]:
     """(unit, rate in Hz) for each of ms, us, ns that would turn a median ``period`` read as seconds
     into a usual IMU rate (``USUAL_RATE_HZ``), nearest to 100 Hz first. A ``duration`` (as read, in
-    the same unit as ``period``) drops candidates that would still leave a record longer than
-    ``LONG_RECORD_S``."""
+    the same unit as ``period``) drops candidates that would leave a record longer than
+    ``LONG_RECORD_S`` or shorter than ``MIN_RECORD_S``."""
     out = []
     for unit in ("ms", "us", "ns"):
         scale = TIME_UNITS[unit]
         hz = 1.0 / (period * scale)
-        if USUAL_RATE_HZ[0] <= hz <= USUAL_RATE_HZ[1] and (duration is None or duration * scale <= LONG_RECORD_S):
+        if USUAL_RATE_HZ[0] <= hz <= USUAL_RATE_HZ[1] and (duration is None or MIN_RECORD_S <= duration * scale <= LONG_RECORD_S):
             out.append((unit, hz))
     return sorted(out, key=lambda c: abs(np.log(c[1] / 100.0)))
 
