@@ -21,6 +21,7 @@ BUILTINS: dict[str, str] = {
     "ekf": "estimators.ekf:EKF",
     "ukf": "estimators.ukf:UKF",
     "ekf-rts": "estimators.ekf:EKFRTS",
+    "iekf": "estimators.iekf:IEKF",
 }
 
 DEFAULT = "isam2"  # the best smoother: online, and efficient at the bound
