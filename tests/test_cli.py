@@ -136,3 +136,157 @@ def test_spec_validation_never_crashes(data):
         ScenarioSpec.from_mapping(data)
     except SpecError as e:
         assert "\n" not in str(e) and str(e).startswith("scenario")
+
+
+# ------------------------------------------------------------------------ logs written carelessly
+
+
+@pytest.fixture(scope="module")
+def static_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("careless")
+    r = nb("simulate", "--motion", "static", "--grade", "tactical", "--latitude", "40", "--duration", "300",
+           "--rate-hz", "100", "--seed", "1", "-q", "-o", str(d / "st.csv"))
+    assert r.returncode == 0, r.stderr
+    return d / "st.csv"
+
+
+@pytest.fixture(scope="module")
+def startup():
+    """Wall time of a CLI run that refuses at once (interpreter and imports): the baseline."""
+    t0 = __import__("time").monotonic()
+    nb("align", "nothere.csv", "--latitude", "40")
+    return __import__("time").monotonic() - t0
+
+
+def _careless(static_log, d, kind):
+    g = pd.read_csv(static_log)
+    x = g.copy()
+    if kind in ("ms", "us", "ns"):
+        x["time"] = (g["time"] * {"ms": 1e3, "us": 1e6, "ns": 1e9}[kind]).round().astype("int64")
+    elif kind == "rfu":  # an RFU log: x right, y forward, z up
+        x["gyro_x"], x["gyro_y"], x["gyro_z"] = g["gyro_y"], g["gyro_x"], -g["gyro_z"]
+        x["accel_x"], x["accel_y"], x["accel_z"] = g["accel_y"], g["accel_x"], -g["accel_z"]
+    elif kind == "flu":
+        x[["gyro_y", "gyro_z", "accel_y", "accel_z"]] *= -1
+    elif kind == "sideways":  # x and z swapped: the x axis points down
+        x[["accel_x", "accel_z"]] = g[["accel_z", "accel_x"]].to_numpy()
+        x[["gyro_x", "gyro_z"]] = g[["gyro_z", "gyro_x"]].to_numpy()
+    elif kind == "increments":  # delta-angles / delta-velocities over 0.01 s
+        x.iloc[:, 1:] = g.iloc[:, 1:].to_numpy() * 0.01
+    elif kind == "days":  # three days at 1 Hz
+        t = np.arange(0.0, 3 * 86400 + 1)
+        rng = np.random.default_rng(0)
+        w = np.array([5.6e-5, 0.0, -4.7e-5]) + rng.normal(0, 1e-6, (t.size, 3))
+        f = np.array([0.0, 0.0, -9.8]) + rng.normal(0, 1e-3, (t.size, 3))
+        x = pd.DataFrame({"time": t, **{f"gyro_{a}": w[:, i] for i, a in enumerate("xyz")},
+                          **{f"accel_{a}": f[:, i] for i, a in enumerate("xyz")}})
+    p = d / f"{kind}.csv"
+    x.to_csv(p, index=False)
+    return p
+
+
+CARELESS = [
+    # kind, extra args, what the one line must say
+    ("ms", [], ["column 'time'", "--time-units ms (100 Hz, 300 s)"]),
+    ("us", [], ["column 'time'", "--time-units us (100 Hz, 300 s)"]),
+    ("ns", [], ["column 'time'", "--time-units ns (100 Hz, 300 s)"]),
+    ("rfu", [], ["accel_z", "the data look like RFU or FLU", "--frame RFU"]),
+    ("flu", [], ["the data look like RFU or FLU", "--frame FLU"]),
+    ("st", ["--frame", "RFU"], ["frame RFU", "the data look like FRD: pass --frame FRD"]),
+    ("sideways", [], ["accel_x", "vertical x axis", "reorder the columns"]),
+    ("increments", [], ["0.098", "look like delta-velocities", "pass --increments"]),
+    ("st", ["--increments"], ["980.3", "not increments: drop --increments"]),
+    ("days", [], ["3 days", "--allow-long", "--time-units ms (1000 Hz"]),
+]
+
+
+@pytest.mark.parametrize("kind,extra,says", CARELESS, ids=[c[0] + "".join(c[1]) for c in CARELESS])
+def test_careless_log_refused_at_once(static_log, tmp_path, startup, kind, extra, says):
+    import time
+
+    p = static_log if kind == "st" else _careless(static_log, tmp_path, kind)
+    before = sorted(os.listdir(tmp_path))
+    t0 = time.monotonic()
+    r = nb("align", str(p), "--latitude", "40", "--json", *extra)
+    took = time.monotonic() - t0
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"northbench: error: {p}: ")
+    for s in says:
+        assert s in lines[0], (s, lines[0])
+    o = json.loads(r.stdout)  # --json: one object with the same error
+    assert list(o) == ["error"] and o["error"] == lines[0][len("northbench: error: "):]
+    assert took < startup + 2.0, (took, startup)
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+@pytest.mark.parametrize("kind,flag", [("ms", ["--time-units", "ms"]), ("increments", ["--increments"]), ("days", ["--allow-long"])])
+def test_the_named_fix_works(static_log, tmp_path, kind, flag):
+    p = _careless(static_log, tmp_path, kind)
+    r = nb("align", str(p), "--latitude", "40", "--json", "--estimator", "coarse", *flag)
+    assert r.returncode == 0, r.stderr
+    o = json.loads(r.stdout)
+    assert o["time_s"] == pytest.approx(3 * 86400 if kind == "days" else 300.0)
+    if kind == "ms":  # the same heading as the log in seconds
+        ref = json.loads(nb("align", str(static_log), "--latitude", "40", "--json", "--estimator", "coarse").stdout)
+        assert o["initial_heading_deg"] == pytest.approx(ref["initial_heading_deg"], abs=1e-6)
+
+
+def test_one_hertz_log_warned_within_2_s_and_aligned(tmp_path, startup):
+    import time
+
+    p = tmp_path / "slow.csv"
+    r = nb("simulate", "--motion", "static", "--grade", "tactical", "--latitude", "40", "--duration", "600",
+           "--rate-hz", "1", "--seed", "1", "-q", "-o", str(p))
+    assert r.returncode == 0, r.stderr
+    env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
+    t0 = time.monotonic()
+    proc = subprocess.Popen(NB + ["align", str(p), "--latitude", "40", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    first = proc.stderr.readline()
+    took = time.monotonic() - t0
+    out, rest = proc.communicate(timeout=300)
+    assert first.startswith(f"northbench: warning: {p}: column 'time': sample rate 1 Hz is unusually low"), first
+    assert took < startup + 2.0
+    assert proc.returncode == 0 and not rest.strip()
+    assert json.loads(out)["time_s"] == pytest.approx(600.0)
+
+
+def test_earth_rate_floor_with_a_grade(static_log, tmp_path):
+    g = pd.read_csv(static_log)
+    g[["accel_x", "accel_y", "accel_z"]] = np.nan  # gyro-only: gravity cannot tell increments from rates
+    g[["gyro_x", "gyro_y", "gyro_z"]] *= 0.01  # delta-angles over 0.01 s
+    p = tmp_path / "gyro_inc.csv"
+    g.to_csv(p, index=False)
+    r = nb("align", str(p), "--latitude", "40", "--grade", "tactical")
+    assert r.returncode == 2 and "below the Earth rate" in r.stderr and "--increments" in r.stderr
+    r = nb("align", str(p), "--latitude", "40", "--grade", "tactical", "--increments", "--estimator", "coarse")
+    assert "below the Earth rate" not in r.stderr
+
+
+# ------------------------------------------------------------------------ messages
+
+
+def test_simulate_messages_name_flags_and_target(tmp_path):
+    r = nb("simulate", "--duration", "-5", "-o", str(tmp_path / "y.csv"))
+    assert r.returncode == 2 and "--duration" in r.stderr and "duration_s" not in r.stderr
+    r = nb("simulate", "--latitude", "89.5", "-o", str(tmp_path / "p.csv"))
+    assert r.returncode == 2 and "--latitude 89.5" in r.stderr and "pole" in r.stderr
+    r = nb("simulate", "--duration", "10", "-o", str(tmp_path / "nodir" / "x.csv"))
+    assert r.returncode == 2 and str(tmp_path / "nodir" / "x.csv") in r.stderr and ".tmp" not in r.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_align_messages(good, tmp_path):
+    d = tmp_path / "adir"
+    d.mkdir()
+    r = nb("align", str(d), "--latitude", "40")
+    assert r.returncode == 2 and "a directory" in r.stderr and "(none)" not in r.stderr
+    r = nb("align", "--help")
+    assert r.returncode == 0 and "default isam2" in " ".join(r.stdout.split())
+    r = nb("align", str(good), "--latitude", "89.8", "--json")
+    assert r.returncode == 2 and "pole" in json.loads(r.stdout)["error"]
+    r = nb("align", str(good), "--latitude", "40", "--estimator", "coarse", "--json")  # a carousel log
+    o = json.loads(r.stdout)
+    assert not o["observable"] and "assumes a static platform" in o["message"] and "rotation (carousel" not in o["message"]

@@ -686,3 +686,69 @@ def test_corrupted_log_gives_record_or_log_error(tmp_path, ops, ext):
         for v, axes in ((r.gyro, r.gyro_axes), (r.accel, r.accel_axes)):
             for i, present in enumerate(axes):
                 assert np.isfinite(v[:, i]).all() if present else np.isnan(v[:, i]).all()
+
+
+# ------------------------------------------------------------------------------ plausibility on reading
+
+
+@pytest.mark.parametrize("unit,scale", [("ms", 1e3), ("us", 1e6), ("ns", 1e9)])
+def test_time_units_scale_the_time_column(tmp_path, rec, good_df, unit, scale):
+    good_df["time"] = good_df["time"] * scale
+    p = tmp_path / f"t_{unit}.csv"
+    write_df(good_df, p)
+    refused(p, "column 'time'", f"--time-units {unit}")
+    back = read_log(p, time_units=unit)
+    np.testing.assert_allclose(back.time, rec.time, rtol=1e-12)
+    assert back.meta["time_units"] == unit
+    refused(p, "unknown time units", time_units="fortnights")
+
+
+def test_large_file_refused_from_its_ends_without_parsing(tmp_path, monkeypatch):
+    n = 120_000
+    t = np.arange(n) * 10.0  # 100 Hz in ms
+    df = pd.DataFrame({"time": t, **{c: np.full(n, v) for c, v in zip(COLUMNS[1:], (1e-5, 0, 0, 0, 0, -9.8123456789))}})
+    p = tmp_path / "big.csv"
+    df.to_csv(p, index=False, float_format="%.12e")
+    q = tmp_path / "big.parquet"
+    df.to_parquet(q, row_group_size=50_000)
+    monkeypatch.setattr(logio, "PRESCAN_MIN_BYTES", 1)
+
+    def no_parse(*a, **k):
+        raise AssertionError("the whole file was parsed")
+
+    monkeypatch.setattr(logio, "_read_table", no_parse)
+    for path in (p, q):
+        refused(path, "--time-units ms (100 Hz, 1200 s)")
+
+
+def test_frame_contradiction_refused_on_reading(tmp_path, rec):
+    p = tmp_path / "rfu.csv"
+    write_log(rec, p, frame="RFU")
+    refused(p, "the data look like RFU or FLU")
+    assert read_log(p, frame="RFU").meta["frame"] == "RFU"
+
+
+def test_warning_callback(tmp_path):
+    r = make_record(n=400, rate_hz=1.0)
+    p = tmp_path / "slow.csv"
+    write_log(r, p)
+    seen = []
+    read_log(p, on_warning=seen.append)
+    assert len(seen) == 1 and seen[0].startswith(f"{p}: column 'time': sample rate 1 Hz")
+
+
+def test_write_error_names_the_target_not_the_temporary_file(tmp_path, rec):
+    target = tmp_path / "missing" / "x.csv"
+    with pytest.raises(OSError) as ei:
+        write_log(rec, target)
+    msg = str(ei.value)
+    assert msg.startswith(f"{target}: cannot write") and ".tmp" not in msg and "does not exist" in msg
+    with pytest.raises(OSError) as ei:
+        atomic_write_text(target, "x")
+    assert ".tmp" not in str(ei.value)
+
+
+def test_no_extension_message(tmp_path):
+    p = tmp_path / "log"
+    p.write_text("x")
+    refused(p, "no file extension", ".csv, .parquet or .pq")
