@@ -193,6 +193,9 @@ def cmd_align(a) -> int:
     last = e.last()
     deg = np.degrees
     sig0, sig = deg(last["initial_heading_sigma"]), deg(last["heading_sigma"])
+    model_err = _zeroth_order_term(a, est, record, bin_s, sig0)
+    if model_err:  # a known model error: in the sigma, root-sum-square
+        sig0, sig = float(np.hypot(sig0, model_err)), float(np.hypot(sig, model_err))
     observable = bool(np.isfinite(sig0) and sig0 <= UNOBSERVABLE_DEG)
     if observable:
         msg = "heading determined from the Earth rate"
@@ -221,6 +224,7 @@ def cmd_align(a) -> int:
         "message": msg,
         "params": {k: v for k, v in est.get_params().items()},
         "sensor": sensor.name,
+        "model_error_deg": model_err,
     }
     if a.json:
         print(json.dumps(res))
@@ -232,6 +236,23 @@ def cmd_align(a) -> int:
         print(f"  gyro bias        [{b}] deg/h")
         print(f"  {msg}")
     return 0
+
+
+def _zeroth_order_term(a, est, record, bin_s: float, sigma_deg: float) -> float:
+    """The zeroth-order integration term (deg, closed form) of a zeroth-order run; refused where it dominates."""
+    if est.get_params().get("compensation") != "zeroth" or not bin_s:
+        return 0.0
+    from estimators.preintegration import zeroth_order_heading_error
+
+    err, rate = (float(np.degrees(x)) for x in zeroth_order_heading_error(record, bin_s, np.radians(a.latitude)))
+    if np.isfinite(sigma_deg) and err > sigma_deg:
+        b_max = 2.0 * sigma_deg / rate if rate > 0 else float("inf")
+        raise CLIError(
+            f"{a.log}: --compensation zeroth with {bin_s:g}-s bins on a platform turning at {rate:.3g} deg/s (RMS over the bins): "
+            f"the zeroth-order Earth-rate term shifts the heading by about {err:.3g} deg (turn rate x bin / 2), more than the "
+            f"{sigma_deg:.3g} deg 1-sigma of the data; use --compensation exact, or bins of at most {b_max:.3g} s"
+        )
+    return err
 
 
 def _warn(msg: str) -> None:

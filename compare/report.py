@@ -6,24 +6,27 @@ A report spec (TOML) names its renderer, its campaigns and the renderer's option
     kind = "summary"               # renderer compare/reports_lib/<kind>.py (default: the file's stem)
     title = "…"
     description = "…"              # optional, printed under the title
+    changes = "…"                  # optional: what changed since the last rendering, in the header
 
     [options]                      # free-form settings of the renderer (figure choices, labels …)
     scenario_labels = { carousel = "tactical carousel 6 deg/s" }
 
     [[estimator]]                  # optional: the estimator list of every campaign that gives none
-    name = "lm"
+    name = "<registry name>"
+    label = "smoother"
 
     [campaigns.carousel]           # one campaign per table: the compare.campaign schema as a sub-table
     campaign = { name = "summary-carousel", runs = 100, quick_runs = 3, seed = 1, eval_times_s = [60, 600] }
     scenario = { motion = "carousel", grade = "tactical" }
     grid = { }                     # optional
     [[campaigns.carousel.estimator]]   # optional (default: the report-level [[estimator]] list)
-    name = "ekf"
+    name = "<an estimator that takes an aid>"
+    label = "filter"
     initial_heading_error_deg = 5
 
     [campaigns.carousel.quick]     # overrides for --quick: tables merged key by key into the campaign's
     scenario = { duration_s = 180 }      # campaign / scenario / grid tables; "estimators" keeps only
-    estimators = ["lm", "ekf"]           # these labels
+    estimators = ["smoother", "filter"]  # these labels
     [campaigns.carousel.test]      # further overrides for the unit tests' "test" size (on top of quick)
 
 Sizes: ``full`` (``runs`` per point), ``quick`` (``quick_runs`` per point and the ``quick`` overrides;
@@ -77,7 +80,7 @@ import pandas as pd
 
 SIZES = ("full", "quick", "test")
 _SPEC_TOP = ("report", "options", "estimator", "campaigns")
-_REPORT_KEYS = ("kind", "title", "description")
+_REPORT_KEYS = ("kind", "title", "description", "changes")
 _CAMPAIGN_TABLES = ("campaign", "scenario", "grid", "estimator")
 _OVERRIDE_KEYS = ("campaign", "scenario", "grid", "estimators")
 ROOT = Path(__file__).resolve().parent.parent
@@ -95,6 +98,7 @@ class ReportSpec:
     kind: str
     title: str
     description: str
+    changes: str
     options: dict
     campaigns: dict  # id → campaign mapping (full size)
     overrides: dict  # id → {"quick": {...}, "test": {...}}
@@ -196,6 +200,7 @@ def load_spec(name) -> ReportSpec:
         kind=kind,
         title=str(rep.get("title", p.stem)),
         description=str(rep.get("description", "")),
+        changes=str(rep.get("changes", "")),
         options=dict(data.get("options", {})),
         campaigns=campaigns,
         overrides=overrides,
@@ -229,6 +234,7 @@ class CampaignRun:
     elapsed_s: float
     lost: int
     estimator_s: float = 0.0  # estimator wall time summed over the campaign's stored runs
+    stale: int = 0  # computed runs that replaced rows made by other code
 
 
 @dataclass
@@ -281,7 +287,7 @@ class Report:
         if st.lost:
             raise ReportError(f"campaign {camp.name}: {st.lost} run(s) could not be computed ({'; '.join(st.lost_messages[:2])}); render again to retry")
         est_s = float(np.nansum(df.groupby("key")["wall_time_s"].max().to_numpy(float))) if len(df) else 0.0
-        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, est_s)
+        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, est_s, st.recomputed_stale)
         self._data[cid] = df
         return df
 
@@ -333,6 +339,15 @@ def _versions(frames) -> str:
     return ", ".join(f"{n} {'/'.join(sorted(v))}" for n, v in sorted(seen.items())) or "none"
 
 
+def _relative(path) -> str:
+    """A path as the reader can find it: relative to the working directory when under it."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
 def _header(rep: Report, wall_s: float) -> list[str]:
     spec = rep.spec
     cmd = f"northbench report {spec.name}" + (" --quick" if rep.size == "quick" else "") + (" (test size)" if rep.size == "test" else "")
@@ -341,9 +356,12 @@ def _header(rep: Report, wall_s: float) -> list[str]:
     lines = [f"# {spec.title}" + (" (quick)" if rep.size == "quick" else "") + (" (test size)" if rep.size == "test" else ""), ""]
     if spec.description:
         lines += [spec.description, ""]
+    if spec.changes:
+        lines += [f"**What changed:** {spec.changes}", ""]
+    stale = sum(r.stale for r in rep.runs.values())
     lines += [
         f"- Rendered by `{cmd}` on {_machine()}, {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.",
-        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor), {stored} read from the results store (`{rep.results}`).",
+        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows made by other code), {stored} read from the results store (`{_relative(rep.results)}`).",
         f"- Estimator time summed over all {sum(r.planned for r in rep.runs.values())} runs in the store: {sum(r.estimator_s for r in rep.runs.values()):.0f} s "
         f"(what a render from an empty store costs in estimator time alone, before dividing by the workers; scenario generation and bounds come on top).",
         f"- Estimator versions: {_versions(rep._data.values())}.",
@@ -579,7 +597,8 @@ def report_command(args) -> int:
     stored = sum(r.stored for r in res.campaigns)
     figs = sum(1 for f in res.files if f.endswith(".png"))
     tabs = sum(1 for f in res.files if f.endswith(".csv"))
-    print(f"{res.index} and {res.html.name}: {figs} figure(s), {tabs} table(s); {computed} run(s) computed, {stored} from the store; {res.wall_s:.1f} s")
+    stale = sum(getattr(r, "stale", 0) for r in res.campaigns)
+    print(f"{res.index} and {res.html.name}: {figs} figure(s), {tabs} table(s); {computed} run(s) computed ({stale} replacing rows made by other code), {stored} from the store; {res.wall_s:.1f} s")
     return 0
 
 

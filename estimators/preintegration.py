@@ -349,3 +349,32 @@ def earth_rate_compensation(bins: Bins, R_i: np.ndarray, omega_ie_n: np.ndarray,
     if form == "exact":
         return np.einsum("kij,kj->ki", bins.M, w_b)
     raise ValueError(f"compensation must be 'zeroth' or 'exact', got {form!r}")
+
+
+def zeroth_order_heading_error(record: ImuRecord, bin_s: float, latitude: float) -> tuple[float, float]:
+    """Closed-form heading error of zeroth-order compensation: (error, RMS yaw rate), rad and rad/s.
+
+    Over a bin of length Δ the body turns by r·Δ about the vertical (r: the yaw rate, the gyro
+    vector's component along "up" less the Earth rate's, Ω·sin φ). The horizontal Earth rate seen in
+    body axes turns with it, and its mean over the bin points r·Δ/2 from where it pointed at the bin
+    start; the zeroth-order term (eq. 14) uses the bin-start direction, so a platform turning at a
+    steady r reads as a heading offset of r·Δ/2. Returned: the RMS over bins of r_k·Δ/2 — exact for
+    a steady turn, an upper estimate where the turn rate changes sign (the offsets then partly
+    cancel) — and the RMS yaw rate. "Up" is the direction of the mean specific force of the bin.
+    """
+    from scenarios.earth import OMEGA_IE
+
+    g = np.nan_to_num(record.gyro)
+    f = np.nan_to_num(record.accel)
+    nodes = node_indices(record.n, 1.0 / record.dt, bin_s)
+    starts = nodes[:-1]
+    if starts.size == 0:
+        return 0.0, 0.0
+    gs = np.add.reduceat(g, starts, axis=0)
+    fs = np.add.reduceat(f, starts, axis=0)
+    up = fs / np.maximum(np.linalg.norm(fs, axis=1, keepdims=True), 1e-12)
+    counts = np.diff(np.append(starts, record.n))[:, None]
+    r = np.sum(gs / counts * up, axis=1) - OMEGA_IE * np.sin(latitude)
+    dt_bin = np.diff(record.time[nodes])
+    err = r * dt_bin / 2.0
+    return float(np.sqrt(np.mean(err * err))), float(np.sqrt(np.mean(r * r)))

@@ -4,10 +4,16 @@ Adding a scenario or an estimator adds rows here, not test functions (tests/test
 Each row: an id, scenario keys (scenarios.ScenarioSpec), the estimator and its hyper-parameters, the
 number of runs (uniformly random true heading unless the scenario fixes it), the metric and its limit.
 
-Metrics (initial heading at the last sample, over the runs):
-- "rms/crlb"          RMS error / mean Cramér–Rao bound ≤ limit
-- "rms/static"        RMS error / analytic static error sqrt(σ_b² + N²/T)/Ω_h (two gyros) ≤ limit
-- "rms/crlb>="        RMS error / mean bound ≥ limit (a loss that must show, e.g. the integration limit)
+Metrics (initial heading at the last sample, over the runs). The bound is the one of what the
+estimator assumes (the known-rotation bound for an estimator that assumes a static platform), taken as
+√(mean bound²) over the runs:
+- "rms/crlb"          lower ≤ RMS / bound ≤ limit, lower = √(χ²_{0.001}(n)/n): an efficient estimator's
+                      RMS over n runs falls below it with probability 0.001, so an estimator that leaks
+                      the truth or beats the bound fails; and the mean NEES inside its two-sided 99.9%
+                      χ² band (σ honest in both directions)
+- "rms/static"        the same, with the analytic static error sqrt(σ_b² + N²/T)/Ω_h (two gyros) as the
+                      bound: the closed form of the known-rotation bound on a static platform
+- "rms/crlb>="        RMS error / bound ≥ limit (a loss that must show, e.g. the integration limit)
 """
 
 TACTICAL = {"grade": "tactical", "latitude_deg": 40.0, "duration_s": 600.0, "rate_hz": 100.0}
@@ -31,7 +37,7 @@ ROWS = [
     ("carousel-lm-10s-zeroth", CAROUSEL, "lm", {"bin_s": 10.0, "compensation": "zeroth"}, 10, "rms/crlb>=", 5.0),
     ("carousel-isam2-10s-zeroth", CAROUSEL, "isam2", {"bin_s": 10.0, "compensation": "zeroth"}, 10, "rms/crlb>=", 5.0),
     # analytic static alignment on a navigation-grade static record
-    ("static-nav-coarse", STATIC_NAV, "coarse", {}, RUNS, "rms/static", 2.0),
+    ("static-nav-coarse", STATIC_NAV, "coarse", {}, RUNS, "rms/static", 1.2),
     # declared expected failure: coarse under rotation
     ("carousel-coarse", CAROUSEL, "coarse", {}, 5, "xfail", "rotating"),
 ]

@@ -135,9 +135,7 @@ def test_shipped_smoke_campaign_is_valid_and_lists_all_five():
 
     raw = tomllib.loads((ROOT / "reports" / "smoke.toml").read_text())
     assert [e["name"] for e in raw["estimator"]] == ["coarse", "lm", "isam2", "ekf", "ukf"]
-    missing = {"ekf", "ukf"} - set(registry.names())
-    if missing:
-        pytest.skip(f"estimators {sorted(missing)} not written yet")
+    assert {"ekf", "ukf"} <= set(registry.names())
     camp = load_campaign("smoke")
     assert {e.name for e in camp.estimators} == {"coarse", "lm", "isam2", "ekf", "ukf"}
     assert len(camp.keys()) == 20
@@ -245,7 +243,6 @@ def test_corrupted_file_is_recomputed_with_a_warning(tmp_path):
 
 
 def test_dask_and_processes_give_the_same_rows_as_serial(tmp_path):
-    pytest.importorskip("distributed")
     camp = Campaign.from_mapping(tiny())
     a = run_campaign(camp, executor="serial", results=tmp_path / "a")
     b = run_campaign(camp, executor="dask", jobs=2, results=tmp_path / "b")
@@ -256,7 +253,6 @@ def test_dask_and_processes_give_the_same_rows_as_serial(tmp_path):
     assert sorted(p.name for p in (tmp_path / "a" / "tiny").iterdir()) == sorted(p.name for p in (tmp_path / "b" / "tiny").iterdir())
 
 
-@pytest.mark.skipif("ekf" not in __import__("estimators.registry", fromlist=["names"]).names(), reason="estimators/ekf.py not there yet")
 def test_filter_aiding_is_seeded_and_paired():
     d = tiny(runs=2)
     d["estimator"] = [{"name": "ekf", "initial_heading_error_deg": 5}, {"name": "ekf", "label": "ekf-10", "initial_heading_error_deg": 10}]

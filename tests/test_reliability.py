@@ -99,7 +99,6 @@ def _strip(df):
 
 
 def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
-    pytest.importorskip("distributed")
     from dask.distributed import Client, LocalCluster
 
     from compare.campaign import Campaign

@@ -20,7 +20,7 @@ import pandas as pd
 
 from compare.report import fmt
 
-from .common import color_of, figure, minutes, point_value, ratio, stats
+from .common import color_of, declarations, figure, minutes, point_value, ratio, stats
 
 EPS = 0.1
 AXIS_COLORS = {"x": "#1f77b4", "y": "#ff7f0e", "z": "#2ca02c", "accel": "#7f7f7f"}
@@ -86,13 +86,14 @@ def render(R):
     camp = R.campaign("mixed")
     grades = [g for g in o.get("grades", []) if g in set(df["grade"])] or sorted(df["grade"].unique())
     ests = R.labels("mixed")
-    name_of = {e.label: e.name for e in camp.estimators}
-    aided = {e.label: e.initial_heading_error_deg for e in camp.estimators}
+    decl = declarations(camp)
+    aided = {x: (d["aid"].error_deg if d["aided"] else None) for x, d in decl.items()}
+    statics = {x for x, d in decl.items() if "static" in d["assumes"]}  # assume a static platform: no bias estimate
     s = stats(df, ["grade", "tilt_deg", "estimator"])
     T = float(s["t_s"].max())
     e = s[s["t_s"] == T].copy()
     runs = R.runs_per_point("mixed")
-    R.notes.append(f"Filters ({', '.join(x for x in ests if aided.get(x))}) aided ±{fmt(o.get('aiding_deg', 5))}°; smoothers and coarse unaided.")
+    R.notes.append(f"Aided ({', '.join(x for x in ests if aided.get(x))}): initial heading " + next((d["aid"].describe() for d in decl.values() if d["aided"]), "") + "; the others unaided.")
 
     R.heading("Heading accuracy and drift against tilt", 2)
     fig, ax = figure(1, len(grades), w=4.2, h=3.6, sharey=True)
@@ -101,7 +102,7 @@ def render(R):
         g = e[e["grade"] == gr]
         for i, est in enumerate(ests):
             h = g[g["estimator"] == est].sort_values("tilt_deg")
-            a.plot(h["tilt_deg"], h["rms_initial_deg"], "o-" if not aided.get(est) else "o--", color=color_of(name_of[est], i), label=est + (" (aided)" if aided.get(est) else ""))
+            a.plot(h["tilt_deg"], h["rms_initial_deg"], "o-" if not aided.get(est) else "o--", color=color_of(est, i), label=est + (" (aided)" if aided.get(est) else ""))
         b = g.groupby("tilt_deg")["crlb_initial_deg"].mean()
         a.plot(b.index, b.values, "k:", lw=2, label="CRLB")
         a.set_yscale("log")
@@ -111,7 +112,7 @@ def render(R):
     ax[0, 0].set_ylabel(f"RMS initial heading at {fmt(T / 60)} min (deg)")
     ax[0, -1].legend(fontsize=7)
     t0, t1 = float(e["tilt_deg"].min()), float(e["tilt_deg"].max())
-    smoothers = [x for x in ests if name_of[x] in ("lm", "isam2")]
+    smoothers = [x for x in ests if decl[x]["family"] == "smoother" and not aided.get(x)]
     filters = [x for x in ests if aided.get(x)]
     lines = []
     growth = {}
@@ -119,7 +120,7 @@ def render(R):
         g = e[e["grade"] == gr].set_index(["estimator", "tilt_deg"])
         crlb0 = e[(e["grade"] == gr) & (e["tilt_deg"] == t0)]["crlb_initial_deg"].mean()
         crlb1 = e[(e["grade"] == gr) & (e["tilt_deg"] == t1)]["crlb_initial_deg"].mean()
-        ok = [x for x in ests if name_of[x] != "coarse" and (x, t0) in g.index]
+        ok = [x for x in ests if x not in statics and (x, t0) in g.index]
         if not ok:
             continue
         best = min(ok, key=lambda x: g.loc[(x, t0), "rms_initial_deg"])
@@ -154,7 +155,7 @@ def render(R):
                 else f"the filters' growth with tilt is not faster than the smoothers' beyond sampling error (×{fmt(tol)} for {runs} runs per point) for any mix."
             )
         )
-    eff = e[e["estimator"].map(lambda x: name_of[x] != "coarse")]
+    eff = e[e["estimator"].map(lambda x: x not in statics)]
     hi_eff = eff[eff["efficiency_initial"] > tol]
     if len(hi_eff):
         txt += f" Efficiencies above ×{fmt(tol)} (RMS below the bound by more than the sampling scatter of {runs} runs): " + ", ".join(f"{r.estimator} on {r.grade} at {fmt(r.tilt_deg)}° ({fmt(r.efficiency_initial)})" for r in hi_eff.itertuples()) + " — more runs would tell whether the bound is loose there."
@@ -167,9 +168,9 @@ def render(R):
         for i, est in enumerate(ests):
             h = g[g["estimator"] == est].sort_values("tilt_deg")
             st = "o-" if not aided.get(est) else "o--"
-            ax[0, j].plot(h["tilt_deg"], h["rms_heading_deg"], st, color=color_of(name_of[est], i), label=est)
-            if name_of[est] != "coarse":
-                ax[1, j].plot(h["tilt_deg"], h["rms_bias_z_deg_h"], st, color=color_of(name_of[est], i), label=est)
+            ax[0, j].plot(h["tilt_deg"], h["rms_heading_deg"], st, color=color_of(est, i), label=est)
+            if est not in statics:
+                ax[1, j].plot(h["tilt_deg"], h["rms_bias_z_deg_h"], st, color=color_of(est, i), label=est)
         b = g.groupby("tilt_deg")["crlb_heading_deg"].mean()
         ax[0, j].plot(b.index, b.values, "k:", lw=2, label="CRLB")
         ax[0, j].set_title(gr, fontsize=10)
@@ -183,7 +184,7 @@ def render(R):
     ax[0, -1].legend(fontsize=7)
     dl = []
     for gr in grades:
-        g = e[(e["grade"] == gr) & e["estimator"].isin([x for x in ests if name_of[x] != "coarse"])]
+        g = e[(e["grade"] == gr) & e["estimator"].isin([x for x in ests if x not in statics])]
         if len(g):
             lo, hi = g["rms_bias_z_deg_h"].min(), g["rms_bias_z_deg_h"].max()
             dl.append(f"{gr} {fmt(lo)}–{fmt(hi)}°/h")
@@ -192,7 +193,7 @@ def render(R):
         "heading_and_drift_vs_tilt",
         "Fig. 2 — Current heading RMS and heading drift (z-gyro bias error) against tilt",
         "Top: RMS of the current heading at the end of the record (what a navigator would start from), with its bound; bottom: RMS error of the estimated z-gyro bias, "
-        "the rate at which the heading drifts after alignment (coarse does not estimate it). Drift across estimators and tilts: " + "; ".join(dl) + ".",
+        "the rate at which the heading drifts after alignment (estimators that assume a static platform do not estimate it). Drift across estimators and tilts: " + "; ".join(dl) + ".",
     )
     cols = ["grade", "tilt_deg", "estimator", "runs", "rms_initial_deg", "rms_initial_lo", "rms_initial_hi", "crlb_initial_deg", "efficiency_initial", "rms_heading_deg", "crlb_heading_deg", "efficiency_heading", "rms_bias_z_deg_h", "nees_initial_mean", "failure_rate", "wall_time_s"]
     R.table(e[cols].sort_values(["grade", "tilt_deg", "estimator"]), "mixed", f"Table 1 — per mix, tilt and estimator at {fmt(T / 60)} min", "", inline=False)
