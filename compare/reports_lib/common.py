@@ -12,19 +12,23 @@ from compare.metrics import chi2_band, rms, rms_bound, summarize
 
 N_BOOT = 400  # bootstrap resamples for the confidence intervals in figures and tables
 
-PALETTE = {
-    "coarse": "#7f7f7f",
-    "lm": "#1f77b4",
-    "isam2": "#2ca02c",
-    "ekf": "#d62728",
-    "ukf": "#ff7f0e",
-    "ekf-rts": "#9467bd",
-}
-CYCLE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
+CYCLE = ["#7f7f7f", "#1f77b4", "#2ca02c", "#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 
-def color_of(name: str, i: int = 0) -> str:
-    return PALETTE.get(name, CYCLE[i % len(CYCLE)])
+def color_of(label: str, i: int = 0) -> str:
+    """The colour of the i-th estimator configuration of a campaign (by position, never by name)."""
+    return CYCLE[i % len(CYCLE)]
+
+
+def declarations(campaign) -> dict[str, dict]:
+    """label → what its estimator declares: family, assumes, takes_aid, and whether this campaign aids it."""
+    from estimators import registry
+
+    out = {}
+    for e in campaign.estimators:
+        cls = registry.load(e.name)
+        out[e.label] = {"family": cls.family, "assumes": tuple(cls.assumes), "takes_aid": cls.takes_aid, "aided": e.aid is not None, "aid": e.aid}
+    return out
 
 
 def figure(nrows=1, ncols=1, w=5.0, h=3.6, sharex=False, sharey=False):
