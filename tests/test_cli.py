@@ -290,3 +290,15 @@ def test_align_messages(good, tmp_path):
     r = nb("align", str(good), "--latitude", "40", "--estimator", "coarse", "--json")  # a carousel log
     o = json.loads(r.stdout)
     assert not o["observable"] and "assumes a static platform" in o["message"] and "rotation (carousel" not in o["message"]
+
+
+def test_align_stops_at_its_deadline(good, monkeypatch, capsys):
+    import estimators.deadline as dl
+    from compare.cli import main
+
+    monkeypatch.setattr(dl, "expected_seconds", lambda n, T, b=None: 0.05)
+    assert main(["align", str(good), "--latitude", "40", "--json"]) == 2
+    cap = capsys.readouterr()
+    (line,) = [ln for ln in cap.err.splitlines() if ln.strip()]
+    assert line.startswith(f"northbench: error: {good}: isam2 on 12001 samples") and "stopped after 0.05 s" in line
+    assert "stopped after" in json.loads(cap.out)["error"]
