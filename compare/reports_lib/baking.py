@@ -1,4 +1,15 @@
-"""``baking``: filters against smoothers as the initial heading uncertainty grows; inflated process noise."""
+"""``baking``: single-linearisation filters started off the true heading (the disease), the remedies on the same
+records, the smoothers, and a baking index per estimator and error.
+
+The renderer knows no estimator by name. It reads from the spec's options a list of ``lines`` (label
+prefix, legend, group "disease"/"remedy", the label of the line's reference run, optional
+``overconfident``, ``color``, ``style``); the campaign labels are "<prefix> e=<error>". Smoothers are
+the rows whose ``estimator_family`` is "smoother" (no aid: the same at every error).
+
+Baking index of a line at error e: RMS of the initial-heading error at the end of the record over the
+RMS of the line's reference run (the same filter started at the truth), with a 95% paired bootstrap
+interval: runs are resampled by seed, so both RMS come from the same records.
+"""
 
 from __future__ import annotations
 
@@ -7,238 +18,446 @@ import pandas as pd
 
 from compare.report import fmt, pct
 
-from .common import band, color_of, figure, minutes, nees_band, ratio, stats
+from .common import CYCLE, band, figure, minutes, nees_band, stats
 
-COLS = ["estimator", "name", "aid_deg", "process_noise_scale", "t_s", "runs", "rms_initial_deg", "rms_initial_lo", "rms_initial_hi", "crlb_initial_deg", "crlb_aided_deg", "efficiency_initial", "efficiency_aided", "rms_heading_deg", "nees_initial_mean", "nees_initial_lo", "nees_initial_hi", "converged_initial_frac", "failure_rate", "wall_time_s"]
-
-
-def _meta(R, cid):
-    out = {}
-    for e in R.campaign(cid).estimators:
-        out[e.label] = {"name": e.name, "aid_deg": e.initial_heading_error_deg if e.initial_heading_error_deg is not None else np.nan, "process_noise_scale": float(e.params.get("process_noise_scale", np.nan)) if isinstance(e.params.get("process_noise_scale"), (int, float)) else np.nan}
-    return out
+COLS = ["estimator", "t_s", "runs", "rms_initial_deg", "rms_initial_lo", "rms_initial_hi", "crlb_initial_deg", "bound_initial_deg", "efficiency_initial_unaided", "nees_initial_mean", "nees_initial_lo", "nees_initial_hi", "converged_initial_frac", "median_initial_deg", "p95_initial_deg", "wall_time_s"]
+N_BOOT = 2000
+BOOT_SEED = 20240607
+BAKES = 1.25  # a line "bakes measurably" at an error once its index's interval lies above this
+RECOVER = 2.0  # "still wrong" while the RMS is above this multiple of the reference's at the same time
+CONVERGED = 0.9  # a line "fails" at an error once fewer than this fraction of runs converged by the end
 
 
-def _stats(R, cid):
-    df = R.data(cid)
-    s = stats(df, ["estimator"])
-    meta = _meta(R, cid)
-    for k in ("name", "aid_deg", "process_noise_scale"):
-        s[k] = s["estimator"].map(lambda e: meta[e][k])
-    return s.sort_values(["estimator", "t_s"]).reset_index(drop=True)
-
-
-def _first_time(g, col, thr):
-    ok = g[g[col] >= thr]
-    return float(ok["t_s"].iloc[0]) if len(ok) else float("nan")
-
-
-def _curves(a, sm, f, smoothers, filters, col, smoother_label="{}"):
-    """Plot ``col`` over time on axes ``a``: smoothers solid (squares), filters dashed (circles).
-    → [(index, name, rows)] of the filters with data at this aid level."""
-    for i, name in enumerate(smoothers):
-        g = sm[sm["name"] == name]
-        a.plot(minutes(g["t_s"]), g[col], "s-", ms=3, color=color_of(name, i), label=smoother_label.format(name))
+def _lines(R, labels):
     out = []
-    for i, name in enumerate(filters):
-        g = f[f["name"] == name]
-        if len(g):
-            a.plot(minutes(g["t_s"]), g[col], "o--", ms=3, color=color_of(name, i), label=name)
-            out.append((i, name, g))
+    for i, ln in enumerate(R.options.get("lines", [])):
+        d = {"prefix": ln["prefix"], "legend": ln.get("legend", ln["prefix"]), "group": ln.get("group", "disease"), "reference": ln.get("reference"), "overconfident": bool(ln.get("overconfident", False)), "color": ln.get("color", CYCLE[i % len(CYCLE)]), "style": ln.get("style", "--" if ln.get("overconfident") else "-")}
+        d["labels"] = {e: f"{ln['prefix']} e={fmt_e(e)}" for e in R.options.get("errors_deg", [])}
+        d["labels"] = {e: lab for e, lab in d["labels"].items() if lab in labels}
+        if d["labels"]:
+            out.append(d)
     return out
+
+
+def _time_axis(a, t_s):
+    """Log time axis in minutes with plain tick labels over the evaluation times ``t_s`` (s)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
+
+    a.set_xscale("log")
+    m = minutes(sorted(set(float(t) for t in t_s)))
+    a.xaxis.set_major_locator(FixedLocator(m))
+    a.xaxis.set_minor_locator(NullLocator())
+    a.xaxis.set_minor_formatter(NullFormatter())
+    a.set_xticks(m, [fmt(x, 2) for x in m], fontsize=7)
+
+
+def _smc(R, i) -> str:
+    c = R.options.get("smoother_colors", ["#2ca02c", "#17becf"])
+    return c[i % len(c)]
+
+
+def fmt_e(e) -> str:
+    return f"{int(e)}" if float(e).is_integer() else f"{e:g}"
+
+
+def paired_ratio(a, b, n_boot=N_BOOT, seed=BOOT_SEED):
+    """RMS(a)/RMS(b) over paired runs (NaN pairs dropped) and its 95% percentile-bootstrap interval."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    if a.size == 0 or not np.any(b):
+        return np.nan, np.nan, np.nan
+    r = float(np.sqrt(np.mean(a**2) / np.mean(b**2)))
+    if a.size < 2:
+        return r, np.nan, np.nan
+    idx = np.random.default_rng(seed).integers(0, a.size, size=(n_boot, a.size))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rs = np.sqrt(np.mean(a[idx] ** 2, axis=1) / np.mean(b[idx] ** 2, axis=1))
+    lo, hi = np.percentile(rs[np.isfinite(rs)], [2.5, 97.5])
+    return r, float(lo), float(hi)
+
+
+def _end_errors(df, label, T):
+    g = df[(df["estimator"] == label) & (df["t_s"] == T)]
+    return g.set_index("seed_index")["initial_heading_err_deg"]
+
+
+def baking_table(df, lines, smoothers, smoother_ref, T):
+    """One row per (line, error) and per smoother: the end RMS, the reference's, the baking index and its interval."""
+    rows = []
+    refs = {}
+    for ln in lines:
+        ref = ln["reference"]
+        if ref not in refs and ref is not None:
+            refs[ref] = _end_errors(df, ref, T)
+        for e, lab in ln["labels"].items():
+            a = _end_errors(df, lab, T)
+            b = refs.get(ref)
+            if b is None or not len(a):
+                continue
+            j = a.index.intersection(b.index)
+            r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
+            g = df[(df["estimator"] == lab) & (df["t_s"] == T)]
+            rows.append({"line": ln["prefix"], "legend": ln["legend"], "group": ln["group"], "error_deg": float(e), "estimator": lab, "reference": ref, "runs": int(len(j)), "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+    if smoother_ref is not None:
+        b = _end_errors(df, smoother_ref, T)
+        for name in smoothers:
+            a = _end_errors(df, name, T)
+            j = a.index.intersection(b.index)
+            if not len(j):
+                continue
+            r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
+            g = df[(df["estimator"] == name) & (df["t_s"] == T)]
+            rows.append({"line": name, "legend": f"{name} (smoother, no aid)", "group": "smoother", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+    return pd.DataFrame(rows)
+
+
+def recovery_time(s, lab, ref):
+    """First evaluation time from which the RMS stays within RECOVER × the reference's RMS (NaN: never)."""
+    a = s[s["estimator"] == lab].set_index("t_s")["rms_initial_deg"]
+    b = s[s["estimator"] == ref].set_index("t_s")["rms_initial_deg"]
+    t = a.index.intersection(b.index)
+    ok = (a.loc[t] <= RECOVER * b.loc[t]).to_numpy()
+    if not ok.size or not ok[-1]:
+        return float("nan")
+    i = ok.size - 1
+    while i > 0 and ok[i - 1]:
+        i -= 1
+    return float(t[i])
+
+
+def _first(tab, line, cond):
+    g = tab[tab["line"] == line].sort_values("error_deg")
+    hit = g[cond(g)]
+    return float(hit["error_deg"].iloc[0]) if len(hit) else float("nan")
+
+
+def _last_ok(tab, line, cond):
+    g = tab[tab["line"] == line].sort_values("error_deg")
+    bad = g[cond(g)]
+    ok = g[g["error_deg"] < (bad["error_deg"].iloc[0] if len(bad) else np.inf)]
+    return float(ok["error_deg"].iloc[-1]) if len(ok) else float("nan")
+
+
+def _row(tab, line, e):
+    g = tab[(tab["line"] == line) & np.isclose(tab["error_deg"], e)]
+    return g.iloc[0] if len(g) else None
+
+
+def _bi(r) -> str:
+    return f"{fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]" if r is not None else "n/a"
 
 
 def render(R):
     o = R.options
-    filters = list(o.get("filters", ["ekf", "ukf", "ekf-rts"]))
-    smoothers = list(o.get("smoothers", ["lm", "isam2"]))
-    s = _stats(R, "aiding")
-    levels = [lv for lv in o.get("aiding_levels_deg", [1, 10, 45, 90, 180]) if np.isclose(s["aid_deg"], lv).any()]
-    sm = s[s["name"].isin(smoothers)]
-    T = float(s["t_s"].max())
-    end = s[s["t_s"] == T].set_index("estimator")
+    df = R.data("aiding")
+    labels = R.labels("aiding")
+    lines = _lines(R, labels)
+    fam = df.groupby("estimator")["estimator_family"].first()
+    smoothers = [lab for lab in labels if fam.get(lab) == "smoother"]
+    disease = [ln for ln in lines if ln["group"] == "disease"]
+    remedies = [ln for ln in lines if ln["group"] == "remedy"]
+    s = stats(df, ["estimator"]).sort_values(["estimator", "t_s"]).reset_index(drop=True)
+    T = float(df["t_s"].max())
     runs = R.runs_per_point("aiding")
+    errors = sorted({float(e) for ln in lines for e in ln["labels"]})
+    ref0 = lines[0]["reference"] if lines else None
+    over = float(o.get("overconfidence", 5))
+    tab = baking_table(df, lines, smoothers, ref0 if ref0 in labels else None, T)
+    crlb_end = float(s[s["t_s"] == T]["crlb_initial_deg"].mean())
+    R.notes.append(
+        "What changed: the report now runs filters with a single linearisation (heading_hypotheses = 1) across initial-heading errors ±e, e = "
+        + ", ".join(f"{fmt_e(e)}°" for e in errors)
+        + f", with honest (σ = e) and overconfident (σ = e/{fmt(over)}) priors, the remedies on the same records (inflated process noise, the Gaussian-sum bank, an iterated EKF, an RTS pass over one linearisation) and a baking index; "
+        "the aid is drawn from the distribution it declares (±e with a random sign, declared σ e; the earlier report declared σ = e for a U(−e, e) draw, whose σ is e/√3)."
+    )
 
-    R.heading("Growing initial heading uncertainty", 2)
-    # --- Fig 1: RMS over time -----------------------------------------------------------------------
-    fig, ax = figure(1, len(levels), w=3.6, h=3.6, sharey=True)
-    for j, lv in enumerate(levels):
+    # --- Fig 1: the baking index at a glance --------------------------------------------------------
+    R.heading("The baking index at a glance", 2)
+    fig, ax = figure(1, 1, w=8.5, h=4.8)
+    a = ax[0, 0]
+    for ln in lines:
+        g = tab[tab["line"] == ln["prefix"]].sort_values("error_deg")
+        if len(g):
+            a.plot(g["error_deg"], g["baking_index"], marker="o", ms=4, ls=ln["style"], color=ln["color"], label=ln["legend"])
+            band(a, g["error_deg"], g["baking_lo"], g["baking_hi"], ln["color"], 0.12)
+    for i, name in enumerate(smoothers):
+        r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
+        if len(r):
+            r = r.iloc[0]
+            a.axhline(r["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} (smoother, no aid)")
+    a.axhline(1.0, color="k", lw=0.8)
+    a.set_xlabel("initial heading error e (deg; the filter starts ±e off the truth)")
+    a.set_ylabel("baking index: RMS at the end / RMS started at the truth")
+    a.set_yscale("log")
+    a.set_xticks(errors)
+    a.grid(True, which="both", alpha=0.3)
+    fig.legend(fontsize=7, ncol=3, loc="outside lower center")
+    a.set_title(f"{fmt(T / 60)} min, {runs} runs per point, 95% paired bootstrap bands", fontsize=10)
+    fails = []
+    for ln in disease:
+        e_bake = _first(tab, ln["prefix"], lambda g: g["baking_lo"] > BAKES)
+        e_fail = _first(tab, ln["prefix"], lambda g: g["converged_end_frac"] < CONVERGED)
+        worst = tab[tab["line"] == ln["prefix"]].sort_values("baking_index").iloc[-1] if (tab["line"] == ln["prefix"]).any() else None
+        fails.append((ln, e_bake, e_fail, worst))
+    txt = (
+        f"Baking index: the RMS error of the initial heading after {fmt(T / 60)} min divided by the RMS of the same filter started at the truth ({o.get('reference_note', 'the reference run')}), "
+        f"on the same {runs} records (a paired bootstrap gives the band). 1 means the start left no trace; the smoothers are drawn against the plain EKF's reference. "
+        + " ".join(
+            f"{ln['legend']}: bakes measurably (index interval above {fmt(BAKES)}) from ±{fmt(eb)}°" + (f", fails (fewer than {pct(CONVERGED)} of runs within 3σ and 1° at the end) from ±{fmt(ef)}°" if np.isfinite(ef) else f", yet at least {pct(CONVERGED)} of runs converge at every error")
+            + (f"; worst ±{fmt(w['error_deg'])}°, index {_bi(w)}." if w is not None else ".")
+            if np.isfinite(eb)
+            else f"{ln['legend']}: no measurable baking up to ±{fmt(max(errors))}° (worst index {_bi(w)} at ±{fmt(w['error_deg'])}°)."
+            for ln, eb, ef, w in fails
+        )
+    )
+    R.figure(fig, "baking_index", "Fig. 1 — Baking index against the initial heading error, one line per estimator", txt)
+    show = tab.copy()
+    R.table(show[["estimator", "group", "error_deg", "runs", "rms_end_deg", "rms_reference_deg", "baking_index", "baking_lo", "baking_hi", "converged_end_frac", "nees_end_mean", "max_abs_err_end_deg"]], "baking_index", f"Table 1 — baking index per estimator and error at {fmt(T / 60)} min (95% paired bootstrap interval)", "", inline=True)
+
+    # --- the disease ----------------------------------------------------------------------------------
+    R.heading("The disease: one linearisation", 2)
+    R.para(_physics_text(tab, disease, s, T, crlb_end, over, errors))
+    panels = [e for e in o.get("time_panels_deg", [1, 30, 90, 180]) if e in errors] or errors[:4]
+    fig, ax = figure(2, len(panels), w=3.6, h=3.3, sharey="row")
+    nlo, nhi = nees_band(runs)
+    for j, e in enumerate(panels):
+        for row, col in ((0, "rms_initial_deg"), (1, "nees_initial_mean")):
+            a = ax[row, j]
+            if row == 1:
+                a.axhspan(nlo, nhi, color="0.85")
+                a.axhline(1.0, color="k", lw=0.8)
+            for ln in disease:
+                lab = ln["labels"].get(e)
+                g = s[s["estimator"] == lab]
+                if len(g):
+                    a.plot(minutes(g["t_s"]), g[col], marker="o", ms=3, ls=ln["style"], color=ln["color"], label=ln["legend"])
+                    if row == 0:
+                        band(a, minutes(g["t_s"]), g["rms_initial_lo"], g["rms_initial_hi"], ln["color"], 0.1)
+            for ref in sorted({ln["reference"] for ln in disease}):
+                g = s[s["estimator"] == ref]
+                if len(g):
+                    a.plot(minutes(g["t_s"]), g[col], ":", color="0.35", lw=1.2, label="started at the truth" if ref == disease[0]["reference"] else None)
+            for i, name in enumerate(smoothers):
+                g = s[s["estimator"] == name]
+                a.plot(minutes(g["t_s"]), g[col], "s-", ms=2, lw=0.9, color=_smc(R, i), label=f"{name} (no aid)")
+            if row == 0:
+                b = s.groupby("t_s")["crlb_initial_deg"].mean()
+                a.plot(minutes(b.index), b.values, "k:", lw=2, label="CRLB (no aid)")
+                a.set_title(f"start ±{fmt_e(e)}°", fontsize=10)
+            a.set_yscale("log")
+            _time_axis(a, s["t_s"])
+            a.grid(True, which="both", alpha=0.3)
+            if row == 1:
+                a.set_xlabel("time (min, log scale)")
+    ax[0, 0].set_ylabel("RMS initial-heading error (deg)")
+    ax[1, 0].set_ylabel("mean NEES (initial heading)")
+    h, lab = ax[0, -1].get_legend_handles_labels()
+    fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=4)
+    txt = _time_text(s, disease, smoothers, panels, T)
+    R.figure(fig, "disease_vs_time", "Fig. 2 — Single-linearisation filters over time: RMS (top) and mean NEES (bottom), honest (solid) and overconfident (dashed) priors", txt)
+
+    fig, ax = figure(1, 3, w=4.0, h=3.6)
+    end = s[s["t_s"] == T].set_index("estimator")
+    for k, (col, ylab) in enumerate((("rms_initial_deg", f"RMS initial heading at {fmt(T / 60)} min (deg)"), ("nees_initial_mean", "mean NEES at the end"), ("converged_initial_frac", "fraction converged at the end"))):
+        a = ax[0, k]
+        for ln in disease:
+            es = sorted(ln["labels"])
+            labs = [ln["labels"][e] for e in es]
+            ok = [lab in end.index for lab in labs]
+            x = [e for e, q in zip(es, ok) if q]
+            if not x:
+                continue
+            y = [end.loc[lab, col] for lab, q in zip(labs, ok) if q]
+            a.plot(x, y, marker="o", ms=3, ls=ln["style"], color=ln["color"], label=ln["legend"] if k == 0 else None)
+        for i, name in enumerate(smoothers):
+            if name in end.index:
+                a.axhline(end.loc[name, col], color=_smc(R, i), ls="-.", lw=1, label=f"{name} (no aid)" if k == 0 else None)
+        if col == "rms_initial_deg":
+            a.axhline(crlb_end, color="k", ls=":", lw=2, label="CRLB" if k == 0 else None)
+            a.set_yscale("log")
+        if col == "nees_initial_mean":
+            a.axhspan(nlo, nhi, color="0.85")
+            a.set_yscale("log")
+        if col == "converged_initial_frac":
+            a.set_ylim(-0.03, 1.03)
+        a.set_xlabel("initial heading error e (deg)")
+        a.set_ylabel(ylab)
+        a.set_xticks(errors)
+        a.tick_params(axis="x", labelsize=7)
+        a.grid(True, which="both", alpha=0.3)
+    fig.legend(fontsize=7, loc="outside lower center", ncol=4)
+    R.figure(fig, "end_vs_error", "Fig. 3 — At the end of the record against the error: RMS, NEES and the fraction converged of the single-linearisation filters", _end_text(tab, disease, errors, T))
+    rec = []
+    for ln in lines:
+        for e, lab in sorted(ln["labels"].items()):
+            rec.append({"estimator": lab, "error_deg": e, "reference": ln["reference"], "within_2x_reference_from_s": recovery_time(s, lab, ln["reference"])})
+    rec = pd.DataFrame(rec)
+    R.table(rec, "recovery", f"Table 2 — how long each filter stays wrong: the first evaluation time from which its RMS stays within {fmt(RECOVER)}× its reference's (NaN: not by {fmt(T / 60)} min)", "", inline=False)
+
+    # --- the remedies ---------------------------------------------------------------------------------
+    R.heading("The remedies, on the same records", 2)
+    big = [e for e in o.get("remedy_panels_deg", [90, 180]) if e in errors] or errors[-2:]
+    plain = disease[0] if disease else None
+    fig, ax = figure(1, len(big), w=5.2, h=3.8, sharey=True)
+    for j, e in enumerate(big):
         a = ax[0, j]
-        f = s[np.isclose(s["aid_deg"], lv)]
-        for i, name, g in _curves(a, sm, f, smoothers, filters, "rms_initial_deg", "{} (no aid)"):
-            band(a, minutes(g["t_s"]), g["rms_initial_lo"], g["rms_initial_hi"], color_of(name, i), 0.1)
-        b = sm.groupby("t_s")["crlb_initial_deg"].mean()
-        a.plot(minutes(b.index), b.values, "k:", lw=2, label="CRLB, no aid")
-        fb = f.groupby("t_s")["crlb_aided_deg"].mean()
-        a.plot(minutes(fb.index), fb.values, ":", color="0.5", lw=2, label="CRLB with the aid")
+        for ln in ([plain] if plain else []) + remedies:
+            lab = ln["labels"].get(e)
+            g = s[s["estimator"] == lab]
+            if len(g):
+                a.plot(minutes(g["t_s"]), g["rms_initial_deg"], marker="o", ms=3, ls=ln["style"], color=ln["color"], label=ln["legend"])
+                band(a, minutes(g["t_s"]), g["rms_initial_lo"], g["rms_initial_hi"], ln["color"], 0.08)
+        for i, name in enumerate(smoothers):
+            g = s[s["estimator"] == name]
+            a.plot(minutes(g["t_s"]), g["rms_initial_deg"], "s-", ms=2, color=_smc(R, i), label=f"{name} (no aid)")
+        b = s.groupby("t_s")["crlb_initial_deg"].mean()
+        a.plot(minutes(b.index), b.values, "k:", lw=2, label="CRLB")
+        a.set_title(f"start ±{fmt_e(e)}°, σ = {fmt_e(e)}°", fontsize=10)
+        _time_axis(a, s["t_s"])
         a.set_yscale("log")
-        a.set_title(f"aid ±{fmt(lv)}° (σ = {fmt(lv)}°)", fontsize=10)
         a.set_xlabel("time (min, log scale)")
-        a.set_xscale("log")
         a.grid(True, which="both", alpha=0.3)
     ax[0, 0].set_ylabel("RMS initial-heading error (deg)")
-    ax[0, -1].legend(fontsize=7)
-    best_sm = min((end["rms_initial_deg"].get(n, np.inf) for n in end.index if end.loc[n, "name"] in smoothers), default=np.nan)
-    parts = []
-    worst_ratio = (None, 0.0)
-    for lv in levels:
-        fl = end[np.isclose(end["aid_deg"], lv)]
-        r = {n: ratio(fl[fl["name"] == n]["rms_initial_deg"].iloc[0], best_sm) for n in filters if (fl["name"] == n).any()}
-        for n, v in r.items():
-            if np.isfinite(v) and v > worst_ratio[1]:
-                worst_ratio = (f"{n} at ±{fmt(lv)}°", v)
-        parts.append(f"±{fmt(lv)}°: " + ", ".join(f"{n} {fmt(fl[fl['name'] == n]['rms_initial_deg'].iloc[0])}°" for n in filters if (fl["name"] == n).any()))
-    early = s[s["t_s"] == s["t_s"].min()].set_index("estimator")
-    t0 = float(s["t_s"].min())
-    early_txt = []
-    for lv in levels:
-        fl = early[np.isclose(early["aid_deg"], lv)]
-        if len(fl):
-            early_txt.append(f"±{fmt(lv)}°: {fmt(fl['rms_initial_deg'].min())}–{fmt(fl['rms_initial_deg'].max())}°")
-    sm_early = early[early["name"].isin(smoothers)]["rms_initial_deg"]
-    txt = (
-        f"RMS error of the initial heading over time, one panel per aiding level ({runs} runs per point). After {fmt(T / 60)} min the best smoother has "
-        f"{fmt(best_sm)}° (bound {fmt(end['crlb_initial_deg'].mean())}°) and the filters: " + "; ".join(parts) + ". "
-        f"At {fmt(t0)} s the filters have " + ", ".join(early_txt) + f" against the smoothers' {fmt(sm_early.min())}–{fmt(sm_early.max())}°: a tight aid helps early, before the Earth rate has said much. "
-    )
-    if worst_ratio[0] is not None:
-        if worst_ratio[1] > 1.25:
-            txt += f"Baking shows: the worst filter ({worst_ratio[0]}) ends at {fmt(worst_ratio[1])}× the smoothers' RMS."
-        else:
-            txt += (
-                f"No baking shows at the end: the worst filter ({worst_ratio[0]}) ends at {fmt(worst_ratio[1])}× the smoothers' RMS with aids up to ±{fmt(max(levels))}° — these filters start a Gaussian-sum bank "
-                "of heading hypotheses for a wide prior and linearise about each, the paper's argument concerns a filter with a single linearisation."
-            )
-    R.figure(fig, "rms_vs_time_by_aid", "Fig. 1 — RMS initial-heading error over time, filters (aided ±e) against smoothers (no aid)", txt)
+    h, lab = ax[0, -1].get_legend_handles_labels()
+    fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=3)
+    R.figure(fig, "remedies_vs_time", "Fig. 4 — The remedies over time at the errors where the plain filter bakes", _remedy_text(tab, plain, remedies, smoothers, s, big, T))
 
-    # --- Fig 2: NEES over time ----------------------------------------------------------------------
-    fig, ax = figure(1, len(levels), w=3.6, h=3.4, sharey=True)
-    lo, hi = nees_band(runs)
-    incons = []
-    for j, lv in enumerate(levels):
-        a = ax[0, j]
-        a.axhspan(lo, hi, color="0.85", label=f"95% χ² band ({runs} runs)")
-        a.axhline(1.0, color="k", lw=0.8)
-        f = s[np.isclose(s["aid_deg"], lv)]
-        for _, name, g in _curves(a, sm, f, smoothers, filters, "nees_initial_mean"):
-            out = g[(g["nees_initial_mean"] > g["nees_initial_hi"]) | (g["nees_initial_mean"] < g["nees_initial_lo"])]
-            if len(out):
-                incons.append(f"{name} ±{fmt(lv)}° at {len(out)} of {len(g)} times (max mean NEES {fmt(g['nees_initial_mean'].max())})")
+    # --- process noise: gain and cost -------------------------------------------------------------------
+    qline = o.get("process_noise_line")
+    q_at = o.get("process_noise_at_deg")
+    scales = [float(q) for q in o.get("process_noise_scales", [])]
+    qrows = []
+    for q in scales:
+        pre = qline if q == 1 else f"{qline} q{fmt_e(q)}"
+        lab, ref = f"{pre} e={fmt_e(q_at)}", f"{pre} ref"
+        if lab in labels and ref in labels:
+            a_ = _end_errors(df, lab, T)
+            b_ = _end_errors(df, ref, T)
+            j = a_.index.intersection(b_.index)
+            r0, lo0, hi0 = paired_ratio(b_.loc[j], _end_errors(df, f"{qline} ref", T).loc[j]) if f"{qline} ref" in labels else (np.nan,) * 3
+            r, lo, hi = paired_ratio(a_.loc[j], b_.loc[j])
+            rt = end.loc[ref, "rms_initial_deg"]
+            ra = end.loc[lab, "rms_initial_deg"]
+            qrows.append({"process_noise_scale": q, "rms_at_truth_deg": rt, "cost_vs_q1": r0, "cost_lo": lo0, "cost_hi": hi0, f"rms_from_{fmt_e(q_at)}deg": ra, "rms_from_lo": end.loc[lab, "rms_initial_lo"], "rms_from_hi": end.loc[lab, "rms_initial_hi"], "baking_index": r, "baking_lo": lo, "baking_hi": hi, "nees_at_truth": end.loc[ref, "nees_initial_mean"], f"nees_from_{fmt_e(q_at)}deg": end.loc[lab, "nees_initial_mean"], "recovery_s": recovery_time(s, lab, f"{qline} ref" if f"{qline} ref" in labels else ref)})
+    if qrows:
+        qt = pd.DataFrame(qrows)
+        fig, ax = figure(1, 2, w=4.6, h=3.6)
+        a = ax[0, 0]
+        a.plot(qt["process_noise_scale"], qt["rms_at_truth_deg"], "o-", color="0.3", label="started at the truth (the cost)")
+        a.plot(qt["process_noise_scale"], qt[f"rms_from_{fmt_e(q_at)}deg"], "o--", color=plain["color"] if plain else "C1", label=f"started ±{fmt_e(q_at)}° off (the gain)")
+        band(a, qt["process_noise_scale"], qt["rms_from_lo"], qt["rms_from_hi"], plain["color"] if plain else "C1", 0.12)
+        for i, name in enumerate(smoothers):
+            if name in end.index:
+                a.axhline(end.loc[name, "rms_initial_deg"], color=_smc(R, i), ls="-.", lw=1, label=f"{name} (no aid)")
+        a.axhline(crlb_end, color="k", ls=":", lw=2, label="CRLB")
+        a.set_xscale("log")
         a.set_yscale("log")
-        a.set_title(f"aid ±{fmt(lv)}°", fontsize=10)
-        a.set_xlabel("time (min, log scale)")
-        a.set_xscale("log")
+        a.set_xlabel("process noise scale")
+        a.set_ylabel(f"RMS initial heading at {fmt(T / 60)} min (deg)")
         a.grid(True, which="both", alpha=0.3)
-    ax[0, 0].set_ylabel("mean NEES of the initial heading")
-    ax[0, -1].legend(fontsize=7)
-    sm_out = [f"{n} (max mean NEES {fmt(sm[sm['name'] == n]['nees_initial_mean'].max())} at {fmt(sm[sm['name'] == n].loc[sm[sm['name'] == n]['nees_initial_mean'].idxmax(), 't_s'])} s, {fmt(sm[sm['name'] == n]['nees_initial_mean'].iloc[-1])} at the end)" for n in smoothers if ((sm["name"] == n) & ((sm["nees_initial_mean"] > sm["nees_initial_hi"]) | (sm["nees_initial_mean"] < sm["nees_initial_lo"]))).any()]
-    txt = (
-        "Mean NEES (err²/σ²) of the initial heading; a consistent estimator stays in the grey χ² band. "
-        + (f"Outside the band: {'; '.join(incons)}. " if incons else "Every filter stays inside the band at every time. ")
-        + (f"Smoothers outside: {', '.join(sm_out)} — a smoother's σ is honest only once the heading is observable; before that a few runs sit far from the truth with a σ that does not cover it." if sm_out else "The smoothers stay inside it too.")
-    )
-    R.figure(fig, "nees_vs_time_by_aid", "Fig. 2 — Consistency over time: mean NEES of the initial heading", txt)
-
-    # --- Fig 3: fraction converged --------------------------------------------------------------------
-    fig, ax = figure(1, len(levels), w=3.6, h=3.2, sharey=True)
-    conv_txt = []
-    for j, lv in enumerate(levels):
-        a = ax[0, j]
-        f = s[np.isclose(s["aid_deg"], lv)]
-        for _, name, g in _curves(a, sm, f, smoothers, filters, "converged_initial_frac"):
-            t90 = _first_time(g, "converged_initial_frac", 0.9)
-            conv_txt.append(f"{name} ±{fmt(lv)}°: {pct(g['converged_initial_frac'].iloc[-1])} at the end" + (f", ≥90% from {fmt(t90)} s" if np.isfinite(t90) else ", never 90%"))
-        a.set_ylim(-0.03, 1.03)
-        a.set_title(f"aid ±{fmt(lv)}°", fontsize=10)
-        a.set_xlabel("time (min, log scale)")
+        a.legend(fontsize=7)
+        a = ax[0, 1]
+        a.axhspan(nlo, nhi, color="0.85", label=f"95% χ² band ({runs} runs)")
+        a.plot(qt["process_noise_scale"], qt["nees_at_truth"], "o-", color="0.3", label="started at the truth")
+        a.plot(qt["process_noise_scale"], qt[f"nees_from_{fmt_e(q_at)}deg"], "o--", color=plain["color"] if plain else "C1", label=f"started ±{fmt_e(q_at)}° off")
         a.set_xscale("log")
-        a.grid(True, alpha=0.3)
-    ax[0, 0].set_ylabel("fraction converged (|err| ≤ 3σ and ≤ 1°)")
-    ax[0, -1].legend(fontsize=7)
-    smc = [f"{n}: {pct(sm[sm['name'] == n]['converged_initial_frac'].iloc[-1])}" + (lambda t: f", ≥90% from {fmt(t)} s" if np.isfinite(t) else ", never 90%")(_first_time(sm[sm["name"] == n], "converged_initial_frac", 0.9)) for n in smoothers if (sm["name"] == n).any()]
-    R.figure(fig, "converged_vs_time_by_aid", "Fig. 3 — Fraction of runs converged over time", "Converged: initial-heading error within 3σ and within 1°. Smoothers " + "; ".join(smc) + ". Filters: " + "; ".join(conv_txt) + ".")
+        a.set_yscale("log")
+        a.set_xlabel("process noise scale")
+        a.set_ylabel("mean NEES at the end")
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+        R.figure(fig, "process_noise", f"Fig. 5 — Inflated process noise on the single-linearisation EKF: what it buys from ±{fmt_e(q_at)}° and what it costs started at the truth", _noise_text(qt, q_at, T, crlb_end))
+        R.table(qt, "process_noise", "Table 3 — process-noise sweep of the single-linearisation EKF at the end of the record", "", inline=True)
 
-    tab = s[COLS].copy()
-    R.table(tab, "aiding", "Table 1 — filters by aiding level and smoothers, every evaluation time", "", inline=False)
-    ends = tab[tab["t_s"] == T][["estimator", "aid_deg", "rms_initial_deg", "crlb_initial_deg", "crlb_aided_deg", "efficiency_initial", "nees_initial_mean", "converged_initial_frac", "failure_rate"]]
-    R.table(ends, "aiding_end", f"Table 2 — at the end of the record ({fmt(T / 60)} min)", "")
+    R.table(s[[c for c in COLS if c in s.columns]], "aiding", "Table 4 — every configuration at every evaluation time", "", inline=False)
 
-    # --- process noise --------------------------------------------------------------------------------
-    if "noise" not in R.spec.campaigns:
-        return
-    R.heading("The usual remedy: inflated process noise", 2)
-    q = _stats(R, "noise")
-    Tq = float(q["t_s"].max())
-    qe = q[q["t_s"] == Tq]
-    aidq = float(np.nanmax(q["aid_deg"]))
-    fig, ax = figure(1, 3, w=4.2, h=3.6)
-    a = ax[0, 0]
-    for i, name in enumerate(filters):
-        g = qe[qe["name"] == name].sort_values("process_noise_scale")
-        if len(g):
-            a.plot(g["process_noise_scale"], g["rms_initial_deg"], "o-", color=color_of(name, i), label=name)
-            band(a, g["process_noise_scale"], g["rms_initial_lo"], g["rms_initial_hi"], color_of(name, i), 0.1)
-    for i, name in enumerate(smoothers):
-        v = end[end["name"] == name]["rms_initial_deg"]
-        if len(v):
-            a.axhline(float(v.iloc[0]), color=color_of(name, i), ls="-.", lw=1, label=f"{name} (no aid)")
-    a.axhline(float(qe["crlb_initial_deg"].mean()), color="k", ls=":", lw=2, label="CRLB")
-    a.set_xscale("log")
-    a.set_yscale("log")
-    a.set_xlabel("process noise scale")
-    a.set_ylabel(f"RMS initial heading at {fmt(Tq / 60)} min (deg)")
-    a.set_title(f"aid ±{fmt(aidq)}°", fontsize=10)
-    a.grid(True, which="both", alpha=0.3)
-    a.legend(fontsize=7)
-    a = ax[0, 1]
-    name0 = filters[0]
-    scales = sorted(q["process_noise_scale"].dropna().unique())
-    for i, sc in enumerate(scales):
-        g = q[(q["name"] == name0) & np.isclose(q["process_noise_scale"], sc)]
-        a.plot(minutes(g["t_s"]), g["rms_initial_deg"], "o-", ms=3, color=plt_color(i), label=f"{name0} q×{fmt(sc)}")
-    b = q.groupby("t_s")["crlb_initial_deg"].mean()
-    a.plot(minutes(b.index), b.values, "k:", lw=2, label="CRLB")
-    a.set_yscale("log")
-    a.set_xlabel("time (min)")
-    a.set_title(f"{name0} over time", fontsize=10)
-    a.grid(True, which="both", alpha=0.3)
-    a.legend(fontsize=7)
-    a = ax[0, 2]
-    lo, hi = nees_band(R.runs_per_point("noise"))
-    a.axhspan(lo, hi, color="0.85", label="95% χ² band")
-    for i, name in enumerate(filters):
-        g = qe[qe["name"] == name].sort_values("process_noise_scale")
-        if len(g):
-            a.plot(g["process_noise_scale"], g["nees_initial_mean"], "o-", color=color_of(name, i), label=name)
-    a.set_xscale("log")
-    a.set_yscale("log")
-    a.set_xlabel("process noise scale")
-    a.set_ylabel("mean NEES (initial heading)")
-    a.grid(True, which="both", alpha=0.3)
-    a.legend(fontsize=7)
-    parts = []
-    for name in filters:
-        g = qe[qe["name"] == name].sort_values("process_noise_scale")
-        if len(g) >= 2:
-            parts.append(
-                f"{name}: {fmt(g['rms_initial_deg'].iloc[0])}° at ×{fmt(g['process_noise_scale'].iloc[0])} → {fmt(g['rms_initial_deg'].iloc[-1])}° at ×{fmt(g['process_noise_scale'].iloc[-1])} "
-                f"(×{fmt(ratio(g['rms_initial_deg'].iloc[-1], g['rms_initial_deg'].iloc[0]))}; efficiency {fmt(g['efficiency_initial'].iloc[0])} → {fmt(g['efficiency_initial'].iloc[-1])}; NEES {fmt(g['nees_initial_mean'].iloc[0])} → {fmt(g['nees_initial_mean'].iloc[-1])})"
-            )
-    txt = (
-        f"Filters aided ±{fmt(aidq)}° with the process noise multiplied by the scale ({R.runs_per_point('noise')} runs per point). Steady-state cost after {fmt(Tq / 60)} min: "
-        + "; ".join(parts)
-        + ". Inflated process noise lets the filter forget its early linearisation, but it also forgets the Earth-rate information it has gathered: the steady-state error grows with the scale, as the paper (§II-F) says of this \"crude\" remedy."
-        if parts
-        else ""
+
+# --- text ------------------------------------------------------------------------------------------------
+def _physics_text(tab, disease, s, T, crlb_end, over, errors):
+    ref = disease[0]["reference"] if disease else None
+    r_ref = s[(s["estimator"] == ref) & (s["t_s"] == T)]["rms_initial_deg"]
+    r_ref = float(r_ref.iloc[0]) if len(r_ref) else np.nan
+    t0 = float(s["t_s"].min())
+    early = s[(s["estimator"] == ref) & (s["t_s"] == t0)]["rms_initial_deg"]
+    early = float(early.iloc[0]) if len(early) else np.nan
+    # the linear-Gaussian pull of an overconfident prior: a fraction I_p/(I_p + I_d) of the offset stays
+    pulls = []
+    for e in errors:
+        sig = e / over
+        ip, idd = 1.0 / sig**2, 1.0 / crlb_end**2
+        pulls.append((e, e * ip / (ip + idd)))
+    pull_txt = ", ".join(f"±{fmt(e)}° → {fmt(p)}°" for e, p in pulls[:3])
+    return (
+        "Why a single linearisation bakes. The heading is seen only through the Earth rate: the levelling measurement predicts how gravity turns in the body as the Earth carries the "
+        "platform round, and that prediction is linearised about the current heading estimate. About a heading ψ̂ off the truth by δ, the linearised measurement model is the true one "
+        "turned by δ: the filter reads a component of the Earth-rate signal as tilt and gyro bias instead of heading, by an amount that grows like 1 − cos δ and sin δ, and it stores the "
+        "resulting information — the covariance and the cross-covariances with the biases — with those wrong Jacobians. Marginalising the past keeps only that Gaussian summary: later "
+        "updates, linearised near the truth, cannot undo the bias it carries, they only outweigh it. The early estimate is poor for a reason the filter cannot escape: "
+        f"started at the truth with σ = 1°, the plain filter's RMS is {fmt(early)}° after {fmt(t0)} s (the Earth rate has said little yet), and {fmt(r_ref)}° after {fmt(T / 60)} min (CRLB {fmt(crlb_end)}°); "
+        "started δ off with an honest σ = δ, its first updates swing the heading by tens of degrees and relinearise it wherever they land. An overconfident prior (σ = e/"
+        f"{fmt(over)}) adds the second mechanism: the gain on heading is P·Hᵀ/(H·P·Hᵀ + R), too small while P believes the prior, so the filter keeps the wrong heading long enough for the "
+        "bias and tilt states to absorb the innovation, and it is sure of itself (NEES far above 1) while wrong. Part of that is the prior itself, not the linearisation: a linear "
+        f"filter with the same prior keeps a fraction I_p/(I_p + I_d) of the offset (I_p = 1/σ², I_d = 1/CRLB²), {pull_txt} at {fmt(T / 60)} min; beyond that, the excess is baking."
     )
-    grows = [ratio(qe[qe["name"] == n].sort_values("process_noise_scale")["rms_initial_deg"].iloc[-1], qe[qe["name"] == n].sort_values("process_noise_scale")["rms_initial_deg"].iloc[0]) for n in filters if (qe["name"] == n).sum() >= 2]
-    if grows and not all(g > 1.1 for g in grows):
-        txt = txt.replace("the steady-state error grows with the scale, as the paper (§II-F) says of this \"crude\" remedy.", "yet in these runs the steady-state error does not grow for every filter (ratios " + ", ".join(fmt(g) for g in grows) + ").")
-    R.figure(fig, "process_noise", "Fig. 4 — Inflated process noise: steady-state accuracy and consistency", txt)
-    R.table(q[COLS], "process_noise", "Table 3 — process-noise sweep, every evaluation time", "", inline=False)
 
 
-def plt_color(i):
-    from .common import CYCLE
+def _time_text(s, disease, smoothers, panels, T):
+    parts = []
+    for e in panels:
+        seg = []
+        for ln in disease:
+            lab = ln["labels"].get(e)
+            g = s[s["estimator"] == lab].set_index("t_s")
+            if len(g):
+                ref = s[s["estimator"] == ln["reference"]].set_index("t_s")
+                rt = recovery_time(s, lab, ln["reference"])
+                seg.append(f"{ln['legend']} {fmt(g['rms_initial_deg'].iloc[0])}° → {fmt(g['rms_initial_deg'].iloc[-1])}° (reference {fmt(ref['rms_initial_deg'].iloc[-1]) if len(ref) else 'n/a'}°; NEES {fmt(g['nees_initial_mean'].iloc[-1])}; " + (f"within {fmt(RECOVER)}× its reference from {fmt(rt)} s)" if np.isfinite(rt) else f"not within {fmt(RECOVER)}× its reference by {fmt(T / 60)} min)"))
+        if seg:
+            parts.append(f"±{fmt_e(e)}°: " + "; ".join(seg))
+    sm = []
+    for name in smoothers:
+        g = s[s["estimator"] == name]
+        sm.append(f"{name} {fmt(g['rms_initial_deg'].iloc[0])}° → {fmt(g['rms_initial_deg'].iloc[-1])}° (NEES {fmt(g['nees_initial_mean'].iloc[-1])})")
+    return "RMS and mean NEES of the initial heading from the first evaluation to the end. " + ". ".join(parts) + ". Smoothers (no aid): " + "; ".join(sm) + "."
 
-    return CYCLE[i % len(CYCLE)]
+
+def _end_text(tab, disease, errors, T):
+    parts = []
+    for ln in disease:
+        g = tab[tab["line"] == ln["prefix"]].sort_values("error_deg")
+        if not len(g):
+            continue
+        parts.append(f"{ln['legend']}: RMS " + ", ".join(f"±{fmt(r['error_deg'])}° {fmt(r['rms_end_deg'])}°" for _, r in g.iterrows()) + f"; converged at the end from {pct(g['converged_end_frac'].max())} down to {pct(g['converged_end_frac'].min())}; worst single run {fmt(g['max_abs_err_end_deg'].max())}° off")
+    return f"After {fmt(T / 60)} min. " + ". ".join(parts) + "."
+
+
+def _remedy_text(tab, plain, remedies, smoothers, s, big, T):
+    out = []
+    for e in big:
+        seg = []
+        rp = _row(tab, plain["prefix"], e) if plain else None
+        if rp is not None:
+            seg.append(f"the plain filter ends at {fmt(rp['rms_end_deg'])}° (index {_bi(rp)})")
+        for ln in remedies:
+            r = _row(tab, ln["prefix"], e)
+            if r is not None:
+                seg.append(f"{ln['legend']} {fmt(r['rms_end_deg'])}° (index {_bi(r)}, NEES {fmt(r['nees_end_mean'])})")
+        for name in smoothers:
+            r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
+            if len(r):
+                seg.append(f"{name} {fmt(r.iloc[0]['rms_end_deg'])}° (index {_bi(r.iloc[0])})")
+        out.append(f"From ±{fmt_e(e)}°: " + "; ".join(seg) + ".")
+    return " ".join(out)
+
+
+def _noise_text(qt, q_at, T, crlb_end):
+    a, b = qt.iloc[0], qt.iloc[-1]
+    best = qt.loc[qt[f"rms_from_{fmt_e(q_at)}deg"].idxmin()]
+    return (
+        f"Started at the truth, the steady-state RMS after {fmt(T / 60)} min goes from {fmt(a['rms_at_truth_deg'])}° at ×{fmt(a['process_noise_scale'])} to {fmt(b['rms_at_truth_deg'])}° at ×{fmt(b['process_noise_scale'])} "
+        f"(cost ×{fmt(b['cost_vs_q1'])} [{fmt(b['cost_lo'])}, {fmt(b['cost_hi'])}]; CRLB {fmt(crlb_end)}°): more process noise tells the filter to forget the Earth-rate information it gathered, and it does. "
+        f"Started ±{fmt_e(q_at)}° off, the RMS is {fmt(a[f'rms_from_{fmt_e(q_at)}deg'])}° at ×1 and lowest, {fmt(best[f'rms_from_{fmt_e(q_at)}deg'])}°, at ×{fmt(best['process_noise_scale'])}; "
+        "the baking index (against the same scale started at the truth) per scale: " + ", ".join(f"×{fmt(r['process_noise_scale'])} {fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]" for _, r in qt.iterrows()) + ". "
+        "It forgets the bad early linearisation and the good information alike: what it buys against baking it pays in steady-state accuracy — the paper's \"crude\" remedy."
+    )
