@@ -292,9 +292,14 @@ def cmd_list(a) -> int:
 
         print("scenario families (motions): " + ", ".join(MOTIONS))
     if what in ("campaigns", "reports", "all"):
+        from .report import spec_kinds
+
         root = Path(__file__).resolve().parent.parent / "reports"
-        tomls = sorted(p.stem for p in root.glob("*.toml")) if root.is_dir() else []
-        print(("campaigns and reports (reports/*.toml): " + ", ".join(tomls)) if tomls else "campaigns and reports: none found")
+        kinds = spec_kinds(root) if root.is_dir() else {}
+        for kind, cmd in (("report", "northbench report NAME"), ("campaign", "northbench run NAME")):
+            if what in (kind + "s", "all"):
+                names = [n for n, k in kinds.items() if k == kind]
+                print(f"{kind}s (reports/*.toml, {cmd}): " + ", ".join(names) if names else f"{kind}s: none found")
     return 0
 
 
@@ -373,6 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("-j", "--jobs", type=int)
     rp.add_argument("--results", help="results directory (default ./results)")
     rp.add_argument("--out", help="output directory (default reports/NAME, or reports/NAME-quick with --quick)")
+    rp.add_argument("--recompute", action="store_true", help="recompute the runs instead of reading the report's committed runs, and check them bit-for-bit against those")
     rp.set_defaults(func=cmd_report)
     return p
 

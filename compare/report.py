@@ -78,6 +78,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .store import read_committed, write_compacted
+
 SIZES = ("full", "quick", "test")
 _SPEC_TOP = ("report", "options", "estimator", "campaigns")
 _REPORT_KEYS = ("kind", "title", "description", "changes")
@@ -150,6 +152,18 @@ def spec_path(name) -> Path:
     raise ReportError(f"{name}: no such report (looked for reports/{name}.toml)")
 
 
+def spec_kinds(root) -> dict[str, str]:
+    """name → "report" or "campaign" for the specs ``root/*.toml`` (a report has a [report] table)."""
+    out = {}
+    for p in sorted(Path(root).glob("*.toml")):
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            continue
+        out[p.stem] = "report" if "report" in data else "campaign" if "campaign" in data or "estimator" in data else "unknown"
+    return out
+
+
 def load_spec(name) -> ReportSpec:
     p = spec_path(name)
     where = p.name
@@ -157,6 +171,8 @@ def load_spec(name) -> ReportSpec:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise ReportError(f"{where}: not valid TOML ({e})") from None
+    if "report" not in data and "campaign" in data:
+        raise ReportError(f"{where}: a campaign, not a report: run it with 'northbench run {p.stem}'")
     for k in data:
         if k not in _SPEC_TOP:
             raise ReportError(f"{where}: {k}: unknown table (known: {', '.join(_SPEC_TOP)})")
@@ -235,6 +251,7 @@ class CampaignRun:
     lost: int
     estimator_s: float = 0.0  # estimator wall time summed over the campaign's stored runs
     stale: int = 0  # computed runs that replaced rows made by other code
+    committed: int = 0  # of the stored runs: served from the report's committed runs
 
 
 @dataclass
@@ -250,8 +267,11 @@ class Rendered:
 class Report:
     """What a renderer gets: the spec, the campaigns' rows, and the document being built."""
 
-    def __init__(self, spec: ReportSpec, size: str, executor: str, results, jobs, scheduler, out: Path, progress=None):
+    def __init__(self, spec: ReportSpec, size: str, executor: str, results, jobs, scheduler, out: Path, progress=None, committed: Path | None = None, recompute: bool = False):
         self.spec = spec
+        self.committed = committed  # the published report's runs/ directory (compacted runs, one file per campaign)
+        self.recompute = recompute
+        self.differences: list[str] = []  # with recompute: committed rows that the recomputation does not reproduce
         self.size = size
         self.quick = size != "full"
         self.options = spec.options
@@ -283,11 +303,15 @@ class Report:
         camp = self.campaign(cid)
         st = RunStats()
         t0 = time.perf_counter()
-        df = run_campaign(camp, executor=self.executor, results=self.results, jobs=self.jobs, scheduler=self.scheduler, quick=self.quick, progress=self.progress, stats=st)
+        cfile = self.committed / f"{camp.name}.parquet" if self.committed is not None else None
+        served = None if self.recompute else cfile
+        df = run_campaign(camp, executor=self.executor, results=self.results, jobs=self.jobs, scheduler=self.scheduler, quick=self.quick, progress=self.progress, stats=st, committed=served)
+        if self.recompute and cfile is not None:
+            self.differences += compare_rows(read_committed(cfile), df, camp.name)
         if st.lost:
             raise ReportError(f"campaign {camp.name}: {st.lost} run(s) could not be computed ({'; '.join(st.lost_messages[:2])}); render again to retry")
         est_s = float(np.nansum(df.groupby("key")["wall_time_s"].max().to_numpy(float))) if len(df) else 0.0
-        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, est_s, st.recomputed_stale)
+        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, est_s, st.recomputed_stale, st.committed)
         self._data[cid] = df
         return df
 
@@ -339,6 +363,31 @@ def _versions(frames) -> str:
     return ", ".join(f"{n} {'/'.join(sorted(v))}" for n, v in sorted(seen.items())) or "none"
 
 
+RUNS_DIR = "runs"
+TIMING = ("wall_time_s", "real_time_factor")
+
+
+def compare_rows(committed: pd.DataFrame, now: pd.DataFrame, campaign: str) -> list[str]:
+    """Committed rows that ``now`` does not reproduce exactly (timing columns aside): "campaign key column"."""
+    if not len(committed):
+        return []
+    a = committed.set_index(["key", "t_s"]).sort_index()
+    b = now.set_index(["key", "t_s"]).sort_index()
+    out = []
+    missing = a.index.difference(b.index)
+    out += [f"{campaign} {k} (not recomputed)" for k, _ in missing[:3]]
+    common = a.index.intersection(b.index)
+    for c in a.columns:
+        if c in TIMING or c not in b.columns:
+            continue
+        x, y = a.loc[common, c], b.loc[common, c]
+        same = (x == y) | (x.isna() & y.isna())
+        if not bool(same.all()):
+            k = same[~same].index[0][0]
+            out.append(f"{campaign} {k} {c}")
+    return out
+
+
 def _relative(path) -> str:
     """A path as the reader can find it: relative to the working directory when under it."""
     p = Path(path)
@@ -361,7 +410,7 @@ def _header(rep: Report, wall_s: float) -> list[str]:
     stale = sum(r.stale for r in rep.runs.values())
     lines += [
         f"- Rendered by `{cmd}` on {_machine()}, {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.",
-        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows made by other code), {stored} read from the results store (`{_relative(rep.results)}`).",
+        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows made by other code), {stored} read from the results store (`{_relative(rep.results)}`) or the report's committed runs (`runs/`, {sum(r.committed for r in rep.runs.values())} of them).",
         f"- Estimator time summed over all {sum(r.planned for r in rep.runs.values())} runs in the store: {sum(r.estimator_s for r in rep.runs.values()):.0f} s "
         f"(what a render from an empty store costs in estimator time alone, before dividing by the workers; scenario generation and bounds come on top).",
         f"- Estimator versions: {_versions(rep._data.values())}.",
@@ -491,10 +540,11 @@ def _publish(stage: Path, out: Path, files: list[str]):
         except Exception:
             old = []
     for f in files + ["manifest.json"]:
+        (out / f).parent.mkdir(parents=True, exist_ok=True)
         os.replace(stage / f, out / f)
     for f in set(old) - set(files) - {"manifest.json"}:
         p = out / f
-        if p.parent == out and p.is_file():
+        if p.parent in (out, out / RUNS_DIR) and p.is_file():
             try:
                 p.unlink()
             except OSError:
@@ -525,7 +575,7 @@ def default_out(spec: ReportSpec, size: str) -> Path:
     return base / (spec.name if size == "full" else f"{spec.name}-{size}")
 
 
-def render(name, size: str = "full", executor: str = "processes", results=None, out=None, jobs=None, scheduler=None, progress=None) -> Rendered:
+def render(name, size: str = "full", executor: str = "processes", results=None, out=None, jobs=None, scheduler=None, progress=None, recompute: bool = False) -> Rendered:
     """Render report ``name`` (reports/NAME.toml or a path) at ``size`` into ``out``."""
     import matplotlib
 
@@ -547,15 +597,15 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
     _remove_stale_stages(out)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.rendering-{os.getpid()}-", dir=out.parent))
     try:
-        return _render_into(spec, mod, size, executor, results, out, stage, jobs, scheduler, progress, t0)
+        return _render_into(spec, mod, size, executor, results, out, stage, jobs, scheduler, progress, t0, recompute)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float) -> Rendered:
+def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float, recompute: bool = False) -> Rendered:
     from .store import DEFAULT_RESULTS
 
-    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress)
+    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress, committed=out / RUNS_DIR, recompute=recompute)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Mean of empty slice.*")
         warnings.filterwarnings("ignore", message=".*invalid value encountered.*")
@@ -565,7 +615,14 @@ def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, job
     wall = time.perf_counter() - t0
     (stage / "index.md").write_text(_markdown(rep, wall), encoding="utf-8")
     (stage / "index.html").write_text(_html(rep, wall), encoding="utf-8")
-    files = rep.files + ["index.md", "index.html"]
+    if rep.differences:
+        raise ReportError(f"--recompute: {len(rep.differences)} committed run(s) not reproduced, e.g. {rep.differences[0]}; the previous report is kept")
+    runs = []
+    for cid, df in rep._data.items():  # the runs, committed with the report: a re-render computes nothing
+        name = f"{RUNS_DIR}/{rep.runs[cid].name}.parquet"
+        write_compacted(df, stage / name)
+        runs.append(name)
+    files = rep.files + runs + ["index.md", "index.html"]
     manifest = {
         "report": spec.name,
         "size": size,
@@ -592,7 +649,10 @@ def report_command(args) -> int:
         out=getattr(args, "out", None),
         jobs=getattr(args, "jobs", None),
         scheduler=getattr(args, "scheduler", None),
+        recompute=bool(getattr(args, "recompute", False)),
     )
+    if getattr(args, "recompute", False):
+        print(f"--recompute: every committed run of {args.name} reproduced bit-for-bit (timing columns aside)")
     computed = sum(r.computed for r in res.campaigns)
     stored = sum(r.stored for r in res.campaigns)
     figs = sum(1 for f in res.files if f.endswith(".png"))

@@ -38,7 +38,7 @@ from pathlib import Path
 from .campaign import Campaign, CampaignError, Unit, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
 from .execute import _err, execute_unit  # noqa: F401 (execute_unit re-exported)
 from .metrics import summarize
-from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning
+from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning, read_committed
 
 EXECUTORS = ("serial", "processes", "dask")
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
@@ -200,6 +200,7 @@ class RunStats:
     def __init__(self):
         self.planned = 0
         self.stored = 0
+        self.committed = 0  # of the stored: served from a report's committed runs
         self.computed = 0
         self.recomputed_stale = 0  # computed runs that replace a stored row made by other code
         self.lost = 0
@@ -217,12 +218,14 @@ def run_campaign(
     quick: bool = False,
     progress: bool | None = None,
     stats: RunStats | None = None,
+    committed=None,
 ):
     """Run ``campaign`` (a Campaign, a mapping, a TOML path or a bare name) into the results store.
 
     Computes only the runs whose key has no valid file under ``results/<campaign>/`` (default
-    ./results), and returns this campaign's rows (all its keys, computed now or before) as a
-    DataFrame in the compare.store schema.
+    ./results) nor a row in the ``committed`` compacted file (a report's committed runs), and returns
+    this campaign's rows (all its keys, computed now or before) as a DataFrame in the compare.store
+    schema.
     """
     camp: Campaign = load_campaign(campaign)
     if executor not in EXECUTORS:
@@ -242,7 +245,11 @@ def run_campaign(
     st.planned = len(all_keys)
     done = store.scan(set(all_keys), retire=True)
     stale_ids = store.retired_run_ids(set(camp.run_ids(quick)))
+    kept = read_committed(committed, all_keys) if committed is not None else None
+    from_commit = set(kept["key"]) - done if kept is not None and len(kept) else set()
+    done |= from_commit
     st.stored = len(done)
+    st.committed = len(from_commit)
     todo = st.planned - st.stored
 
     def units():
@@ -283,7 +290,13 @@ def run_campaign(
         if bar is not None:
             bar.close()
         st.elapsed_s = time.perf_counter() - t0
-    return store.load(all_keys)
+    local = store.load([k for k in all_keys if k not in from_commit])
+    if not from_commit:
+        return local
+    import pandas as pd
+
+    both = pd.concat([kept[kept["key"].isin(from_commit)], local], ignore_index=True)
+    return both.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -342,6 +342,41 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
     return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
+# --- committed runs: one compacted Parquet per campaign, beside the report that uses it --------------
+def write_compacted(df: pd.DataFrame, path) -> Path:
+    """Write a campaign's rows as one Parquet file, atomically (sorted, zstd, dictionary-encoded)."""
+    import io
+
+    from scenarios.logio import atomic_write_bytes
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    df = df.sort_values(["point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
+    buf = io.BytesIO()
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False), buf, compression="zstd", use_dictionary=True)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def read_committed(path, keys=None) -> pd.DataFrame:
+    """Rows of a compacted campaign file whose key is among ``keys`` (all when None); empty if absent.
+
+    Rows whose key the campaign no longer has (other code, another configuration) are not served.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    try:
+        t = pq.read_table(path)
+    except Exception as e:
+        warnings.warn(f"{path}: unreadable committed runs skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=2)
+        return pd.DataFrame(columns=FIXED_COLUMNS)
+    df = t.to_pandas()
+    if keys is not None:
+        df = df[df["key"].isin(set(keys))]
+    return df.reset_index(drop=True)
+
+
 def load(results_dir=None, campaign: str | None = None) -> pd.DataFrame:
     """All rows under ``results_dir`` (default ./results), or one campaign's, as one DataFrame.
 

@@ -105,18 +105,18 @@ def test_summary_table_matches_the_store(rendered):
     t = df["t_s"].max()
     g = df[(df["estimator"] == "lm") & (df["t_s"] == t)]
     rms = math.sqrt(float(np.mean(g["initial_heading_err_deg"] ** 2)))
-    crlb = float(np.mean(g["crlb_initial_heading_deg"]))
+    crlb = math.sqrt(float(np.mean(g["crlb_initial_heading_deg"] ** 2)))  # the RMS of the per-run bounds
     row = det[(det["scenario"] == "carousel") & (det["estimator"] == "lm")].iloc[0]
     assert row["rms_initial_deg"] == pytest.approx(rms, rel=1e-9)
     assert row["crlb_initial_deg"] == pytest.approx(crlb, rel=1e-9)
     srow = summ[summ["estimator"] == "lm"].iloc[0]
     assert srow["efficiency_carousel"] == pytest.approx(crlb / rms, rel=1e-9)
-    # failure rate pooled over the three scenarios at their last evaluation time
+    # gross-error rate pooled over the three scenarios at their last evaluation time
     fails = []
     for cid in ("carousel", "random", "static"):
         d = load(results, f"summary-{cid}-test")
         fails.append(d[(d["estimator"] == "ekf") & (d["t_s"] == d["t_s"].max())]["failed"].to_numpy(bool))
-    assert summ[summ["estimator"] == "ekf"].iloc[0]["failure_rate"] == pytest.approx(float(np.mean(np.concatenate(fails))))
+    assert summ[summ["estimator"] == "ekf"].iloc[0]["gross_error_rate"] == pytest.approx(float(np.mean(np.concatenate(fails))))
 
 
 def test_paper_table_matches_the_store(rendered):
@@ -182,7 +182,7 @@ def test_text_under_figures_carries_numbers_from_the_data(rendered):
     from compare.report import fmt
 
     lm = det[(det["scenario"] == "static") & (det["estimator"] == "coarse")].iloc[0]
-    assert f"Coarse (analytic static) alignment: {fmt(lm['rms_initial_deg'])}°" in md
+    assert f"coarse assumes a static platform: {fmt(lm['rms_initial_deg'])}° on the static navigation-grade record against its known-rotation bound {fmt(lm['bound_initial_deg'])}°" in md
     man = json.loads((rendered["mixed"]["second"].out / "manifest.json").read_text())
     assert "information_per_axis.png" in man["figures"]
 
@@ -306,3 +306,41 @@ def test_quick_render(tmp_path, name):
     assert r.wall_s < 600
     r2 = render(name, size="quick", executor="processes", results=tmp_path / "results", out=tmp_path / "out")
     assert all(c.computed == 0 for c in r2.campaigns)
+
+
+def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
+    import subprocess
+    import sys
+
+    nb = [sys.executable, "-m", "compare.cli"]
+    root = Path(__file__).resolve().parent.parent
+    reps = subprocess.run(nb + ["list", "reports"], cwd=root, capture_output=True, text=True).stdout
+    camps = subprocess.run(nb + ["list", "campaigns"], cwd=root, capture_output=True, text=True).stdout
+    assert "summary" in reps and "smoke" not in reps and "smoke" in camps and "summary" not in camps
+    r = subprocess.run(nb + ["report", "smoke"], cwd=root, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().endswith("run it with 'northbench run smoke'") and "\n" not in r.stderr.strip()
+
+
+def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path):
+    from compare.report import ReportError, render
+    from compare.store import read_committed, write_compacted
+
+    out = tmp_path / "summary-test"
+    first = render("summary", size="test", executor="serial", results=tmp_path / "a", out=out)
+    assert sum(c.computed for c in first.campaigns) > 0
+    runs = sorted((out / "runs").glob("*.parquet"))
+    assert len(runs) == 3
+    detail = (out / "detail.csv").read_text()
+    # a fresh clone: no results store at all, only the committed runs
+    second = render("summary", size="test", executor="serial", results=tmp_path / "empty", out=out)
+    assert all(c.computed == 0 and c.committed == c.planned for c in second.campaigns)
+    assert (out / "detail.csv").read_text() == detail  # the same rows, timings included: the same tables
+    # --recompute: computed again from nothing, checked bit-for-bit against the committed rows
+    third = render("summary", size="test", executor="serial", results=tmp_path / "c", out=out, recompute=True)
+    assert all(c.computed == c.planned for c in third.campaigns)
+    # a committed row that the code does not reproduce is reported and the report is kept
+    df = read_committed(runs[0])
+    df.loc[0, "heading_est_deg"] += 1e-9
+    write_compacted(df, runs[0])
+    with pytest.raises(ReportError, match="not reproduced"):
+        render("summary", size="test", executor="serial", results=tmp_path / "d", out=out, recompute=True)
