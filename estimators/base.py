@@ -1,7 +1,7 @@
 """The estimator plug-in contract.
 
 An estimator is a class with explicit keyword hyper-parameters (scikit-learn style), a ``name``, a
-``version``, the measurement ``models`` it supports ("spatial", "planar"; DESIGN.md) and a one-line
+``version``, the measurement ``models`` it supports ("spatial", "planar"; docs/design.md, "The two measurement models") and a one-line
 ``summary``. ``align(record, latitude, sensor, eval_times)`` returns an ``Estimate`` holding, at each
 evaluation time: current heading and 1σ, initial heading (first sample) and 1σ, gyro bias and 1σ,
 and the wall time spent so far. An online estimator reports what it knew at that time; a batch

@@ -6,7 +6,7 @@ scipy because the gyro factors are gtsam's own C++ AHRSFactor on the SO(3) manif
 
 Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse direct steps
 (``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
-prediction of eq. 14 or the exact one (DESIGN.md).
+prediction of eq. 14 or the exact one (docs/design.md, "Earth-rate compensation").
 
 Rotations make the cost non-convex and, at low noise, badly scaled (gyro-factor Hessian entries ~1e11
 against ~1 for heading), so no full-graph optimiser is started far from the minimum. The heading is

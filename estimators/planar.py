@@ -1,7 +1,7 @@
 """The planar measurement model (the paper's §V, eq. 12–16) as a least-squares problem.
 
 A level platform turning about the vertical, one horizontal gyro (x) and one yaw gyro (z). Unknowns:
-heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (DESIGN.md):
+heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (docs/design.md, "The two measurement models"):
 
 - yaw:        ψ_{k+1} − ψ_k = ∫ω_z dτ + Ω sin L·Δt − b_z·Δt        (σ = N_z √Δt)
 - horizontal: Z_k = ∫ω_x dτ = Ω_h cos ψ_k·Δt + b_x·Δt               (zeroth order, eq. 14)

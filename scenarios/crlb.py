@@ -15,7 +15,7 @@ carries absolute heading: heading is learned only from the Earth rate.
 (z); unknowns ψ_k at nodes and the biases b_x, b_z.
 
 ``rotation="known"`` replaces the gyro-derived relative rotation by the exact one (a turntable): the
-unknowns are one heading offset and the bias, which gives the closed forms of DESIGN.md
+unknowns are one heading offset and the bias, which gives the closed forms of docs/design.md, "The bound"
 (σ = √2·N/(Ω_h√T) for one horizontal gyro on a uniform carousel, N/(Ω_h√T) for two).
 
 A bound larger than the standard deviation of a heading uniform on the circle (π/√3) — or a singular

@@ -1,6 +1,6 @@
 """The scenario generator: ``generate(spec, seed) -> (ImuRecord, Truth)``.
 
-Physics (DESIGN.md): stationary IMU at a fixed place, NED navigation frame, FRD body frame. Row k of
+Physics (docs/design.md, "Frames and units"): stationary IMU at a fixed place, NED navigation frame, FRD body frame. Row k of
 the record is the mean over (t_{k−1}, t_k] (record.py): the gyro row is the rotation vector of the exact
 inertial increment C_nb(t_{k−1})ᵀ·Exp(ω_ie^n·dt)·C_nb(t_k), divided by dt (so ω_ib = ω_nb + C_bn ω_ie,
 with no coning error); the accelerometer row is the mean specific force C_bn·(−g^n) by the trapezoid

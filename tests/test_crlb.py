@@ -1,10 +1,10 @@
-"""The Cramér–Rao bound on heading against its closed forms (DESIGN.md, "The physical limit").
+"""The Cramér–Rao bound on heading against its closed forms (docs/design.md, "The bound").
 
 Closed forms are written here from the physics: a horizontal gyro reads Ω_h·cos(ψ + A) + b + n with
 n white of density N; over a record of length T the Fisher information on A is
 T·Ω_h²·Var_t[sin ψ]/N² per gyro once the bias is eliminated (Var_t over the samples), more with a
 bias prior. Known-rotation bounds follow these to numerical precision, so their tolerances are tight;
-the gyro-rotation figures are the ones measured in DESIGN.md, checked to ±3 %.
+the gyro-rotation figures are the ones measured when the bound was first written, checked to ±3 %.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def test_known_rotation_uniform_carousel(carousel, prior):
     b2 = heading_bound(truth, spec.sensor_model(), model="spatial", rotation="known", gyro_bias_prior=prior).initial[0]
     assert b1 == pytest.approx(math.sqrt(2.0) * two, rel=0.01)
     assert b2 == pytest.approx(two, rel=0.01)
-    assert two / DEG == pytest.approx(0.122, abs=0.0005)  # DESIGN.md's 0.122°
+    assert two / DEG == pytest.approx(0.122, abs=0.0005)  # the known-rotation figure, 0.122°
 
 
 @pytest.mark.parametrize("positions", [2, 4])

@@ -89,7 +89,7 @@ def summary(mc, name):
 
 
 def static_sigma(spec: ScenarioSpec) -> float:
-    """The analytic static gyrocompass error σ = √(σ_b² + N²/T)/Ω_h (DESIGN.md), from the sensor model."""
+    """The analytic static gyrocompass error σ = √(σ_b² + N²/T)/Ω_h (docs/design.md, "The bound"), from the sensor model."""
     s = spec.sensor_model()
     sb = float(np.mean(np.asarray(s.gyro.bias_sigma)[:2] ** 2))
     N2 = float(np.mean(np.asarray(s.gyro.noise_density)[:2] ** 2))

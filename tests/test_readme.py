@@ -41,3 +41,16 @@ def test_ci_runs_the_readme_test_command():
 @pytest.mark.parametrize("section", ["## Two commands on a fresh machine", "## Align your own log", "## Writing an estimator plug-in"])
 def test_readme_sections(section):
     assert section in README
+
+
+def test_every_design_citation_in_the_code_names_a_section_that_exists():
+    design = (ROOT / "docs" / "design.md").read_text()
+    sections = {m.strip() for m in re.findall(r"^#+ (.+)$", design, flags=re.M)}
+    cited = []
+    for p in [*ROOT.glob("scenarios/*.py"), *ROOT.glob("estimators/*.py"), *ROOT.glob("compare/**/*.py"), *ROOT.glob("tests/*.py")]:
+        text = p.read_text()
+        assert "DESIGN" + ".md" not in text, f"{p.relative_to(ROOT)} cites a design brief that is not part of the project"
+        cited += [(p.name, s) for s in re.findall(r'docs/design\.md, "([^"]+)"', text)]
+    assert cited
+    missing = [c for c in cited if c[1] not in sections]
+    assert not missing, missing

@@ -21,7 +21,7 @@ from scenarios.sensors import GRADE_TABLE
 
 # ---------------------------------------------------------------------------------------- references
 
-OMEGA = 7.292115e-5  # WGS84 Earth rate, rad/s (DESIGN.md)
+OMEGA = 7.292115e-5  # WGS84 Earth rate, rad/s (docs/design.md, "Frames and units")
 DEG = math.pi / 180.0
 DEG_H = DEG / 3600.0  # 1 °/h in rad/s
 DEG_RT_H = DEG / 60.0  # 1 °/√h in rad/√s
