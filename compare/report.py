@@ -452,81 +452,31 @@ def _markdown(rep: Report, wall_s: float) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-_INLINE = [
-    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
-    (re.compile(r"\*\*([^*]+)\*\*"), r"<strong>\1</strong>"),
-    (re.compile(r"(?<![*\w])\*([^*\s][^*]*)\*(?![*\w])"), r"<em>\1</em>"),
-]
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
-
-
-def _inline_html(text: str) -> str:
-    s = html.escape(text, quote=False)
-    for rx, rep in _INLINE:
-        s = rx.sub(rep, s)
-    # links to local files (CSV) become plain names: the HTML must not reference anything outside itself
-    return _LINK.sub(lambda m: m.group(1), s)
+_IMG = re.compile(r"!\[([^\]]*)\]\(([^)\s]+\.png)\)")
+_CSS = (
+    "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}"
+    "img{max-width:100%}table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}"
+    "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#f3f3f3}code{background:#f3f3f3;padding:0 3px}"
+)
 
 
 def _html(rep: Report, wall_s: float) -> str:
-    md_header = _header(rep, wall_s)
-    body = []
-    in_list = False
-    for line in md_header:
-        if line.startswith("# "):
-            body.append(f"<h1>{_inline_html(line[2:])}</h1>")
-        elif line.startswith("- "):
-            if not in_list:
-                body.append("<ul>")
-                in_list = True
-            body.append(f"<li>{_inline_html(line[2:])}</li>")
-        elif line.strip():
-            body.append(f"<p>{_inline_html(line)}</p>")
-        if in_list and not line.startswith("- "):
-            pass
-    if in_list:
-        body.append("</ul>")
-    for b in rep.blocks:
-        d = b.data
-        if b.kind == "h":
-            lv = min(6, d["level"])
-            body.append(f"<h{lv}>{_inline_html(d['text'])}</h{lv}>")
-        elif b.kind == "p":
-            body.append(f"<p>{_inline_html(d['text'])}</p>")
-        elif b.kind == "list":
-            body.append("<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in d["items"]) + "</ul>")
-        elif b.kind == "figure":
-            data = base64.b64encode((rep.out / d["file"]).read_bytes()).decode("ascii")
-            body.append(
-                f'<figure><img alt="{html.escape(d["title"])}" src="data:image/png;base64,{data}"/>'
-                f"<figcaption><strong>{_inline_html(d['title'])}</strong></figcaption></figure>"
-            )
-            if d["text"]:
-                body.append(f"<p>{_inline_html(d['text'])}</p>")
-        elif b.kind == "table":
-            body.append(f"<p><strong>{_inline_html(d['title'])}</strong> ({html.escape(d['file'])})</p>")
-            if d["inline"]:
-                body.append(_df_html(d["df"], d["floatfmt"]))
-            if d["text"]:
-                body.append(f"<p>{_inline_html(d['text'])}</p>")
-    css = (
-        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}"
-        "img{max-width:100%}figure{margin:1em 0}table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#f3f3f3}code{background:#f3f3f3;padding:0 3px}"
-    )
+    """index.md rendered by Python-Markdown (tables extension), self-contained: the figures embedded as
+    data URIs, links to the CSV files shown as their names (the HTML references nothing outside itself)."""
+    import markdown
+
+    md = _markdown(rep, wall_s)
+
+    def embed(m):
+        data = base64.b64encode((rep.out / m.group(2)).read_bytes()).decode("ascii")
+        return f"![{m.group(1)}](data:image/png;base64,{data})"
+
+    md = _IMG.sub(embed, md)
+    md = _LINK.sub(lambda m: m.group(1) if not m.group(2).startswith("data:") else m.group(0), md)
+    body = markdown.markdown(md, extensions=["tables"], output_format="html")
     title = html.escape(rep.spec.title)
-    return f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{css}</style></head><body>\n' + "\n".join(body) + "\n</body></html>\n"
-
-
-def _df_html(df: pd.DataFrame, floatfmt: str) -> str:
-    def fmt(v):
-        if isinstance(v, (float, np.floating)):
-            return format(float(v), floatfmt) if np.isfinite(v) else str(v)
-        return str(v)
-
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
-    rows = "".join("<tr>" + "".join(f"<td>{html.escape(fmt(v))}</td>" for v in r) + "</tr>" for r in df.itertuples(index=False))
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>"
+    return f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n'
 
 
 def _publish(stage: Path, out: Path, files: list[str]):
