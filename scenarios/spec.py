@@ -84,6 +84,7 @@ _CHECKS: dict[str, tuple[Any, str]] = {
     "accel_correlation_time_s": (_per_axis(lambda v: _finite(v) and v > 0), "a correlation time > 0 s"),
     "accel_scale_ppm": (_per_axis(_finite), "a scale-factor error in ppm"),
     "vibration_m_s2": (lambda v: _finite(v) and 0 <= v <= 100, "an RMS vibration specific force in [0, 100] m/s^2"),
+    "noise_file": (lambda v: v is None or (isinstance(v, str) and len(v) > 0), "a path to a noise file (TOML, scenarios/noisefile.py)"),
 }
 
 
@@ -139,6 +140,8 @@ class ScenarioSpec:
     accel_correlation_time_s: Any = None
     accel_scale_ppm: Any = None
     vibration_m_s2: float = 0.0
+    # a noise file (scenarios/noisefile.py) in place of the grade's figures; the overrides above still apply
+    noise_file: str | None = None
 
     def __post_init__(self):
         self.validate()
@@ -181,10 +184,13 @@ class ScenarioSpec:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """Canonical dict: every field, lists for per-axis values."""
+        """Canonical dict: every field, lists for per-axis values; ``noise_file`` only when set (so the
+        content keys of specs without one are unchanged). The key holds the path, not the file's content."""
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "noise_file" and v is None:
+                continue
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
@@ -193,8 +199,16 @@ class ScenarioSpec:
         return float(np.radians(self.latitude_deg))
 
     def sensor_model(self) -> SensorModel:
-        """The grade preset with this spec's overrides and axis presence applied."""
-        base = sensor_model(self.grade)
+        """The grade preset (or the noise file) with this spec's overrides and axis presence applied."""
+        if self.noise_file is not None:
+            from .noisefile import NoiseFileError, load
+
+            try:
+                base = load(self.noise_file).sensor_model()
+            except NoiseFileError as e:
+                raise SpecError(f"scenario.noise_file: {e}") from None
+        else:
+            base = sensor_model(self.grade)
         g, a = base.gyro, base.accel
         gk: dict[str, Any] = {}
         if self.gyro_bias_sigma_deg_h is not None:
