@@ -79,6 +79,7 @@ def cmd_simulate(a) -> int:
         "duration_s": a.duration,
         "rate_hz": a.rate_hz,
         "gyro_axes": a.gyro_axes,
+        "noise_file": getattr(a, "noise", None),
     }
     data.update({k: v for k, v in flags.items() if v is not None})
     where = a.spec or "simulate"
@@ -129,6 +130,20 @@ def _read_toml(path) -> dict:
 def _align_sensor(a, record):
     from scenarios import units as u
     from scenarios.sensors import SensorModel, TriadErrors, sensor_model, sensor_model_from_record
+
+    if getattr(a, "noise", None):
+        if a.grade:
+            raise CLIError("align: give --grade or --noise, not both")
+        from .noise_cli import load_noise
+
+        m = load_noise(a.noise).sensor_model()
+        import dataclasses
+
+        gyro = m.gyro if a.gyro_bias_sigma is None else dataclasses.replace(m.gyro, bias_sigma=u.deg_h_to_rad_s(a.gyro_bias_sigma))
+        if a.gyro_arw is not None:
+            gyro = dataclasses.replace(gyro, noise_density=u.deg_rt_h_to_rad_rt_s(a.gyro_arw))
+        return SensorModel(m.name, dataclasses.replace(gyro, present=record.gyro_axes),
+                           dataclasses.replace(m.accel, present=record.accel_axes), m.source)
 
     if a.grade and (a.gyro_arw is not None or a.gyro_bias_sigma is not None):
         raise CLIError("align: give --grade or --gyro-arw/--gyro-bias-sigma, not both")
@@ -224,6 +239,7 @@ def cmd_align(a) -> int:
         "message": msg,
         "params": {k: v for k, v in est.get_params().items()},
         "sensor": sensor.name,
+        "noise_model": _noise_model_doc(a, sensor),
         "model_error_deg": model_err,
     }
     if a.json:
@@ -259,6 +275,23 @@ def _warn(msg: str) -> None:
     print(f"northbench: warning: {' '.join(str(msg).split())}", file=sys.stderr, flush=True)
 
 
+def _noise_model_doc(a, sensor) -> dict:
+    """Which noise model align used and where it came from (edge units, scenarios/noisefile.py schema)."""
+    from scenarios.noisefile import from_sensor_model
+
+    if getattr(a, "noise", None):
+        origin = f"noise file {a.noise}"
+    elif a.grade:
+        origin = f"grade {a.grade}"
+    else:
+        origin = "white noise measured from the log; default bias priors"
+    if a.gyro_arw is not None or a.gyro_bias_sigma is not None:
+        origin += " with --gyro-arw/--gyro-bias-sigma overrides"
+    nm = from_sensor_model(sensor)
+    return {"name": sensor.name, "from": origin, "source": sensor.source,
+            "gyro": {k: list(v) for k, v in nm.gyro.items()}, "accel": {k: list(v) for k, v in nm.accel.items()}}
+
+
 def _finite_or_none(x):
     x = float(x)
     return x if np.isfinite(x) else None
@@ -285,8 +318,18 @@ def cmd_list(a) -> int:
         from scenarios.sensors import GRADE_SOURCES, grade_names
 
         print("grades:")
+        from scenarios.noisefile import from_sensor_model
+        from scenarios.sensors import sensor_model
+
+        def _fig(v):
+            return "[" + ", ".join(f"{x:.4g}" for x in v) + "]" if len(set(v)) > 1 else f"{v[0]:.4g}"
+
         for g in grade_names():
             print(f"  {g:<12} {GRADE_SOURCES.get(g, '')}")
+            nm = from_sensor_model(sensor_model(g))
+            print("  " + " " * 12 + " noise file: " + ", ".join(f"gyro.{k} = {_fig(nm.gyro[k])}" for k in
+                  ("arw_deg_rt_h", "bias_instability_deg_h", "rrw_deg_h_rt_h", "turn_on_bias_deg_h"))
+                  + "; " + ", ".join(f"accel.{k} = {_fig(nm.accel[k])}" for k in ("vrw_m_s_rt_h", "turn_on_bias_ug")))
     if what in ("scenarios", "motions", "all"):
         from scenarios import MOTIONS
 
@@ -334,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, help="duration, s")
     s.add_argument("--rate-hz", type=float, help="sample rate, Hz")
     s.add_argument("--gyro-axes", help="present gyro axes, e.g. xyz or xz (the paper's single horizontal gyro)")
+    s.add_argument("--noise", help="noise file (TOML, from northbench noise) for the sensor errors instead of the grade's")
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     s.add_argument("--frame", default="FRD", help="body frame of the written log: FRD, RFU or FLU")
     s.add_argument("--increments", action="store_true", help="write delta-angle / delta-velocity increments")
@@ -354,8 +398,13 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("--grade", help="sensor grade for the noise model (default: noise measured from the log)")
     al.add_argument("--gyro-arw", type=_float_in(0, 1e3, "an angle random walk in deg/rt-h"), help="gyro ARW, deg/rt-h")
     al.add_argument("--gyro-bias-sigma", type=_float_in(0, 1e6, "a bias sigma in deg/h"), help=f"gyro turn-on bias prior 1-sigma, deg/h (default {DEFAULT_GYRO_BIAS_PRIOR_DEG_H:g})")
+    al.add_argument("--noise", help="noise file (TOML, from northbench noise) for the noise model")
     al.add_argument("--json", action="store_true", help="print one JSON object")
     al.set_defaults(func=cmd_align)
+
+    from .noise_cli import add_parsers
+
+    add_parsers(sub)
 
     li = sub.add_parser("list", help="list estimators, grades, scenario families, campaigns and reports")
     li.add_argument("what", nargs="?", default="all", choices=["all", "estimators", "grades", "scenarios", "motions", "campaigns", "reports"])
