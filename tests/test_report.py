@@ -283,7 +283,7 @@ def test_failed_render_leaves_the_previous_report(tmp_path, monkeypatch):
     monkeypatch.setattr(summary, "render", real)
     again = render(str(spec), size="quick", executor="serial", results=res, out=out)
     assert not (out / "stale.png").exists()
-    assert sorted(p.name for p in out.iterdir()) == sorted(again.files + ["manifest.json"])
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == sorted(again.files + ["manifest.json"])
 
 
 def test_stale_staging_directory_of_a_killed_render_is_removed(tmp_path):
@@ -344,3 +344,33 @@ def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reprod
     write_compacted(df, runs[0])
     with pytest.raises(ReportError, match="not reproduced"):
         render("summary", size="test", executor="serial", results=tmp_path / "d", out=out, recompute=True)
+
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.mark.parametrize("name", REPORTS)
+def test_html_renders_in_a_real_browser(rendered, name, tmp_path):
+    """Headless Chromium loads index.html: every figure decodes, every inline table is a table."""
+    import shutil
+    import subprocess
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("chromium is not installed (Debian package 'chromium'): the browser check of the HTML did not run")
+    r = rendered[name]["second"]
+    man = json.loads((r.out / "manifest.json").read_text())
+    probe = r.html.read_text().replace(
+        "</body>",
+        "<script>window.onload=function(){var i=[].slice.call(document.images);"
+        "document.title='ok:'+i.filter(function(x){return x.complete&&x.naturalWidth>0;}).length+':'+document.getElementsByTagName('table').length;}</script></body>",
+    )
+    page = tmp_path / "probe.html"
+    page.write_text(probe)
+    dom = subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    m = re.search(r"<title>ok:(\d+):(\d+)</title>", dom)
+    assert m, dom[:300]
+    md = (r.out / "index.md").read_text()
+    assert int(m.group(1)) == len(man["figures"])
+    separators = re.findall(r"^\|[-:| ]+\|$", md, flags=re.M)  # one per Markdown table
+    assert int(m.group(2)) == len(separators)
