@@ -383,6 +383,9 @@ class Campaign:
             "eval_times_s": unit.eval_times,
             "metrics": {"converged_threshold_deg": self.threshold_deg, "bound_bin_s": self.bound_bin_s},
         }
+        nf = unit.spec.get("noise_file")
+        if nf:  # the noise model is the file's content, not its name
+            identity["noise_file_sha256"] = _file_sha256(nf)
         run_id = content_hash(identity)
         return Task(key=content_hash({**identity, "code": est.code}), estimator=est, run_id=run_id, code=est.code)
 
@@ -394,6 +397,15 @@ class Campaign:
 
     def run_ids(self, quick: bool = False) -> list[str]:
         return [t.run_id for u in self.units(quick) for t in u.tasks]
+
+
+def _file_sha256(path) -> str:
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
 
 
 def _estimator_config(e, path: str, where: str) -> EstimatorConfig:

@@ -30,8 +30,9 @@ PROJECT_PACKAGES = ("scenarios", "estimators", "compare")
 SCENARIO_ROOTS = ("scenarios.generator", "scenarios.crlb")
 ROW_ROOTS = ("compare.execute",)
 # modules that cannot change a row's numbers: the allocator's thresholds, the run deadline (a run over
-# it is recorded as an error either way)
-NEUTRAL = frozenset({"compare.allocator", "estimators.deadline"})
+# it is recorded as an error either way), and the reading, checking and writing of IMU log files (a
+# campaign's records come from the generator, never from a log)
+NEUTRAL = frozenset({"compare.allocator", "estimators.deadline", "scenarios.logio", "scenarios.plausibility"})
 
 
 def _strip_docstrings(tree: ast.AST) -> ast.AST:
@@ -69,8 +70,29 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
                 mod = node.module or ""
             imports.append(mod)
             imports.extend(f"{mod}.{a.name}" for a in node.names)  # `from pkg import submodule`
+            imports.extend(_defining_modules(mod, [a.name for a in node.names]))
     digest = hashlib.sha256(ast.dump(_strip_docstrings(tree), include_attributes=False).encode()).hexdigest()
     return digest, tuple(sorted(set(imports)))
+
+
+def _defining_modules(mod: str, names) -> list[str]:
+    """Where names imported from a package are defined (a package may export them lazily)."""
+    if mod.split(".")[0] not in PROJECT_PACKAGES:
+        return []
+    try:
+        pkg = importlib.import_module(mod)
+    except Exception:
+        return []
+    out = []
+    for n in names:
+        try:
+            obj = getattr(pkg, n)
+        except Exception:
+            continue
+        m = obj.__name__ if inspect.ismodule(obj) else getattr(obj, "__module__", None)
+        if isinstance(m, str):
+            out.append(m)
+    return out
 
 
 def closure(roots, packages=PROJECT_PACKAGES) -> list[str]:

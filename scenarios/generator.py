@@ -12,7 +12,6 @@ white noise of per-sample σ = density/√dt. Every random stream is its own chi
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
 
 from . import motion
 from .earth import earth_rate_ned, gravity_ned
@@ -74,6 +73,8 @@ def _apply_errors(true: np.ndarray, e: TriadErrors, dt: float, rng_bias, rng_noi
     drift = np.zeros((n, 3))
     inst = np.asarray(e.instability)
     if np.any(inst > 0):
+        from scipy.signal import lfilter  # imported on use: scipy.signal costs most of a second to import
+
         tau = np.asarray(e.correlation_time)
         phi = np.exp(-dt / tau)
         w = rng_drift.standard_normal((n, 3))
