@@ -307,8 +307,8 @@ def cmd_list(a) -> int:
         rows = []
         for name in registry.names():
             try:
-                cls = registry.load(name)
-                rows.append((name, cls.version, "/".join(cls.models), cls.summary))
+                d = registry.describe(name)  # from the source: listing imports no estimator
+                rows.append((name, d["version"], "/".join(d["models"]), d["summary"]))
             except Exception as e:  # a broken plug-in must not break the listing
                 rows.append((name, "?", "?", f"(cannot load: {e})"))
         w = max(len(r[0]) for r in rows)

@@ -71,3 +71,72 @@ def make(name: str, **params) -> Estimator:
         return cls(**params)
     except TypeError as e:
         raise ValueError(f"estimator {name!r}: bad hyper-parameters {params}: {e}") from None
+
+
+_DESCRIBED = ("version", "models", "summary", "family")
+
+
+def describe(name: str) -> dict:
+    """version, models, summary and family of estimator ``name``, read from its source without
+    importing it (the class attributes written as literals, followed through base classes); the class
+    is imported only where the source does not tell."""
+    refs = references()
+    if name not in refs:
+        raise UnknownEstimator(f"unknown estimator {name!r}: expected one of {', '.join(refs)}")
+    mod, _, attr = refs[name].partition(":")
+    found = _literal_attributes(mod, attr, depth=0)
+    if found is None or any(k not in found for k in _DESCRIBED):
+        cls = load(name)
+        found = {k: getattr(cls, k) for k in _DESCRIBED}
+    return {k: found[k] for k in _DESCRIBED}
+
+
+def _literal_attributes(mod: str, cls_name: str, depth: int) -> dict | None:
+    """Literal class attributes of ``mod.cls_name`` and its bases (nearest first), or None."""
+    import ast
+
+    if depth > 8:
+        return None
+    try:
+        spec = importlib.util.find_spec(mod)
+        src = open(spec.origin, encoding="utf-8").read() if spec and spec.origin and spec.origin.endswith(".py") else None
+    except (ImportError, ValueError, OSError):
+        return None
+    if src is None:
+        return None
+    tree = ast.parse(src)
+    names = {}  # name imported into the module → (module, name)
+    pkg = mod.rpartition(".")[0] if not (spec.submodule_search_locations) else mod
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = pkg.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1] + ([node.module] if node.module else []))
+            for a in node.names:
+                names[a.asname or a.name] = (base, a.name)
+    classes = {n.name: n for n in tree.body if isinstance(n, ast.ClassDef)}
+    node = classes.get(cls_name)
+    if node is None:
+        return None
+    out: dict = {}
+    for st in node.body:
+        targets = st.targets if isinstance(st, ast.Assign) else [st.target] if isinstance(st, ast.AnnAssign) and st.value is not None else []
+        for t in targets:
+            if isinstance(t, ast.Name) and t.id in _DESCRIBED:
+                try:
+                    out[t.id] = ast.literal_eval(st.value)
+                except ValueError:
+                    pass
+    for b in node.bases:
+        if not isinstance(b, ast.Name):
+            continue
+        if b.id in classes:
+            inherited = _literal_attributes(mod, b.id, depth + 1)
+        elif b.id in names:
+            inherited = _literal_attributes(names[b.id][0], names[b.id][1], depth + 1)
+        else:
+            inherited = None
+        for k, v in (inherited or {}).items():
+            out.setdefault(k, v)
+    return out

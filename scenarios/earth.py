@@ -6,8 +6,12 @@ heading is ψ, clockwise from north seen from above.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:  # scipy.spatial is imported on use: a quarter of a second at start-up otherwise
+    from scipy.spatial.transform import Rotation
 
 OMEGA_IE = 7.292115e-5  # WGS84 Earth rotation rate, rad/s
 WGS84_A = 6378137.0
@@ -34,6 +38,8 @@ def gravity_ned(latitude):
 
 def attitude_from_euler(roll, pitch, yaw) -> Rotation:
     """C_nb as a scipy Rotation (vectorised) from roll, pitch, yaw in radians."""
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_euler("ZYX", np.column_stack(np.broadcast_arrays(yaw, pitch, roll)))
 
 

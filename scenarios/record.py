@@ -9,12 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .earth import attitude_from_euler
+
+if TYPE_CHECKING:  # scipy.spatial is imported on use
+    from scipy.spatial.transform import Rotation
 
 
 @dataclass
@@ -87,7 +89,7 @@ class Truth:
     def heading_end(self) -> float:
         return float(self.yaw[-1])
 
-    def attitude(self) -> Rotation:
+    def attitude(self) -> "Rotation":
         """C_nb at every sample time."""
         return attitude_from_euler(self.roll, self.pitch, self.yaw)
 

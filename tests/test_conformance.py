@@ -167,3 +167,9 @@ def test_misbehaving_plugin_is_rejected_with_a_one_line_reason(label):
         check_estimator(plugin)
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith(check), msg
+
+
+def test_registry_describes_every_estimator_from_its_source_as_its_class_says():
+    for n in registry.names():
+        cls = registry.load(n)
+        assert registry.describe(n) == {k: getattr(cls, k) for k in ("version", "models", "summary", "family")}, n
