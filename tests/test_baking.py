@@ -43,13 +43,21 @@ def test_baking_table_pairs_runs_by_seed():
     rows = []
     for i in range(40):
         for lab, err in (("f ref", 0.1 * (i % 5 - 2)), ("f e=90", 0.3 * (i % 5 - 2)), ("sm", 0.1 * (i % 5 - 2))):
-            rows.append({"estimator": lab, "t_s": 600.0, "seed_index": i, "initial_heading_err_deg": err, "converged_initial": True, "nees_initial": 1.0})
+            rows.append({"estimator": lab, "t_s": 600.0, "seed_index": i, "initial_heading_err_deg": err, "converged_initial": True, "nees_initial": 1.0, "aid_sigma_deg": 90.0, "crlb_initial_heading_deg": 0.15})
     df = pd.DataFrame(rows)
     lines = [{"prefix": "f", "legend": "f", "group": "disease", "reference": "f ref", "labels": {90.0: "f e=90"}}]
     tab = baking.baking_table(df, lines, ["sm"], "f ref", 600.0)
     f = tab[tab["line"] == "f"].iloc[0]
     assert f["baking_index"] == pytest.approx(3.0) and f["baking_lo"] == pytest.approx(3.0) and f["runs"] == 40
     assert tab[tab["line"] == "sm"].iloc[0]["baking_index"] == pytest.approx(1.0)
+    assert f["linear_prior_index"] == pytest.approx(1.0, abs=0.01)  # an honest 90° prior pulls nothing
+
+
+def test_linear_prior_index_is_the_gaussian_pull():
+    # σ = 0.2°, CRLB 0.15°: I_p/(I_p + I_d) = 25/(25 + 44.4) of a 1° offset stays
+    idx, pull = baking.linear_prior_index(1.0, 0.2, 0.15, 0.15)
+    assert pull == pytest.approx(25.0 / (25.0 + 1 / 0.15**2))
+    assert idx == pytest.approx(np.hypot(pull, 0.15) / 0.15)
 
 
 def test_spec_lines_match_the_campaign():
@@ -60,11 +68,11 @@ def test_spec_lines_match_the_campaign():
         assert ln["reference"] in labels, ln
         for e in errors:
             assert f"{ln['prefix']} e={baking.fmt_e(e)}" in labels, (ln["prefix"], e)
-    # the references start at the truth; the disease lines are one linearisation
+    # the references are honest small starts of a single linearisation; the disease lines are one linearisation
     by = {e.label: e for e in spec.campaign("aiding").estimators}
     for ln in spec.options["lines"]:
         ref = by[ln["reference"]]
-        assert ref.aid.error_deg < 0.1 and ref.params.get("heading_hypotheses") == 1
+        assert ref.aid.error_deg <= 1.0 and ref.aid.honest and ref.params.get("heading_hypotheses") == 1
         if ln["group"] == "disease":
             assert by[f"{ln['prefix']} e=180"].params["heading_hypotheses"] == 1
     # every size keeps the bank's label the report tests read

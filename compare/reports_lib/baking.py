@@ -31,7 +31,7 @@ CONVERGED = 0.9  # a line "fails" at an error once fewer than this fraction of r
 def _lines(R, labels):
     out = []
     for i, ln in enumerate(R.options.get("lines", [])):
-        d = {"prefix": ln["prefix"], "legend": ln.get("legend", ln["prefix"]), "group": ln.get("group", "disease"), "reference": ln.get("reference"), "overconfident": bool(ln.get("overconfident", False)), "color": ln.get("color", CYCLE[i % len(CYCLE)]), "style": ln.get("style", "--" if ln.get("overconfident") else "-")}
+        d = {"prefix": ln["prefix"], "why": ln.get("why", ""), "legend": ln.get("legend", ln["prefix"]), "group": ln.get("group", "disease"), "reference": ln.get("reference"), "overconfident": bool(ln.get("overconfident", False)), "color": ln.get("color", CYCLE[i % len(CYCLE)]), "style": ln.get("style", "--" if ln.get("overconfident") else "-")}
         d["labels"] = {e: f"{ln['prefix']} e={fmt_e(e)}" for e in R.options.get("errors_deg", [])}
         d["labels"] = {e: lab for e, lab in d["labels"].items() if lab in labels}
         if d["labels"]:
@@ -49,6 +49,15 @@ def _time_axis(a, t_s):
     a.xaxis.set_minor_locator(NullLocator())
     a.xaxis.set_minor_formatter(NullFormatter())
     a.set_xticks(m, [fmt(x, 2) for x in m], fontsize=7)
+
+
+def _handles(ax):
+    """Legend handles and labels of all axes, each label once (first occurrence)."""
+    seen = {}
+    for a in ax.ravel():
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    return list(seen.values()), list(seen)
 
 
 def _smc(R, i) -> str:
@@ -82,8 +91,17 @@ def _end_errors(df, label, T):
     return g.set_index("seed_index")["initial_heading_err_deg"]
 
 
+def linear_prior_index(e_deg, sigma_deg, crlb_deg, ref_rms_deg):
+    """Baking index a linear filter would show from the prior alone: started e off with a declared σ, it keeps
+    the offset fraction I_p/(I_p + I_d) (I_p = 1/σ², I_d = 1/CRLB²) on top of its reference error."""
+    ip, idd = 1.0 / sigma_deg**2, 1.0 / crlb_deg**2
+    pull = e_deg * ip / (ip + idd)
+    return float(np.sqrt(pull**2 + ref_rms_deg**2) / ref_rms_deg), float(pull)
+
+
 def baking_table(df, lines, smoothers, smoother_ref, T):
-    """One row per (line, error) and per smoother: the end RMS, the reference's, the baking index and its interval."""
+    """One row per (line, error) and per smoother: the end RMS, the reference's, the baking index and its interval,
+    and the index the prior alone would give a linear filter (``linear_prior_index``)."""
     rows = []
     refs = {}
     for ln in lines:
@@ -98,7 +116,11 @@ def baking_table(df, lines, smoothers, smoother_ref, T):
             j = a.index.intersection(b.index)
             r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
             g = df[(df["estimator"] == lab) & (df["t_s"] == T)]
-            rows.append({"line": ln["prefix"], "legend": ln["legend"], "group": ln["group"], "error_deg": float(e), "estimator": lab, "reference": ref, "runs": int(len(j)), "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+            rr = float(np.sqrt(np.mean(b.loc[j] ** 2)))
+            sig = float(g["aid_sigma_deg"].iloc[0]) if "aid_sigma_deg" in g and len(g) else float(e)
+            crlb = float(np.sqrt(np.mean(g["crlb_initial_heading_deg"] ** 2))) if len(g) else np.nan
+            lin, pull = linear_prior_index(float(e), sig, crlb, rr)
+            rows.append({"line": ln["prefix"], "legend": ln["legend"], "group": ln["group"], "error_deg": float(e), "estimator": lab, "reference": ref, "runs": int(len(j)), "declared_sigma_deg": sig, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": rr, "baking_index": r, "baking_lo": lo, "baking_hi": hi, "linear_prior_index": lin, "linear_prior_pull_deg": pull, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
     if smoother_ref is not None:
         b = _end_errors(df, smoother_ref, T)
         for name in smoothers:
@@ -108,7 +130,7 @@ def baking_table(df, lines, smoothers, smoother_ref, T):
                 continue
             r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
             g = df[(df["estimator"] == name) & (df["t_s"] == T)]
-            rows.append({"line": name, "legend": f"{name} (smoother, no aid)", "group": "smoother", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+            rows.append({"line": name, "legend": f"{name} (smoother, no aid)", "group": "smoother", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "declared_sigma_deg": np.nan, "linear_prior_index": 1.0, "linear_prior_pull_deg": 0.0, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
     return pd.DataFrame(rows)
 
 
@@ -126,17 +148,19 @@ def recovery_time(s, lab, ref):
     return float(t[i])
 
 
-def _first(tab, line, cond):
-    g = tab[tab["line"] == line].sort_values("error_deg")
-    hit = g[cond(g)]
+def _first_of(g, mask):
+    hit = g[mask.to_numpy(bool)]
     return float(hit["error_deg"].iloc[0]) if len(hit) else float("nan")
 
 
-def _last_ok(tab, line, cond):
-    g = tab[tab["line"] == line].sort_values("error_deg")
-    bad = g[cond(g)]
-    ok = g[g["error_deg"] < (bad["error_deg"].iloc[0] if len(bad) else np.inf)]
-    return float(ok["error_deg"].iloc[-1]) if len(ok) else float("nan")
+def _fail_text(ln, eb, ef, w, prior, errors) -> str:
+    s = f"{ln['legend']}: "
+    s += f"bakes measurably from ±{fmt(eb)}°" if np.isfinite(eb) else f"no measurable baking up to ±{fmt(max(errors))}°"
+    s += f", fails from ±{fmt(ef)}°" if np.isfinite(ef) else f", at least {pct(CONVERGED)} of runs converge at every error where the prior alone does not explain the index"
+    s += f"; worst ±{fmt(w['error_deg'])}°, index {_bi(w)}"
+    if len(prior):
+        s += "; at " + ", ".join(f"±{fmt(r['error_deg'])}° (index {_bi(r)}, a linear filter with the same prior {fmt(r['linear_prior_index'])})" for _, r in prior.iterrows()) + " the prior's own pull explains it"
+    return s + "."
 
 
 def _row(tab, line, e):
@@ -174,46 +198,63 @@ def render(R):
 
     # --- Fig 1: the baking index at a glance --------------------------------------------------------
     R.heading("The baking index at a glance", 2)
-    fig, ax = figure(1, 1, w=8.5, h=4.8)
-    a = ax[0, 0]
-    for ln in lines:
-        g = tab[tab["line"] == ln["prefix"]].sort_values("error_deg")
-        if len(g):
-            a.plot(g["error_deg"], g["baking_index"], marker="o", ms=4, ls=ln["style"], color=ln["color"], label=ln["legend"])
-            band(a, g["error_deg"], g["baking_lo"], g["baking_hi"], ln["color"], 0.12)
-    for i, name in enumerate(smoothers):
-        r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
-        if len(r):
-            r = r.iloc[0]
-            a.axhline(r["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} (smoother, no aid)")
-    a.axhline(1.0, color="k", lw=0.8)
-    a.set_xlabel("initial heading error e (deg; the filter starts ±e off the truth)")
-    a.set_ylabel("baking index: RMS at the end / RMS started at the truth")
-    a.set_yscale("log")
-    a.set_xticks(errors)
-    a.grid(True, which="both", alpha=0.3)
-    fig.legend(fontsize=7, ncol=3, loc="outside lower center")
-    a.set_title(f"{fmt(T / 60)} min, {runs} runs per point, 95% paired bootstrap bands", fontsize=10)
+    fig, ax = figure(1, 2, w=5.6, h=4.6, sharey=True)
+    plain = disease[0] if disease else None
+    for k, (group, title) in enumerate((("disease", "the disease: one linearisation"), ("remedy", "the remedies (and the plain EKF, faint)"))):
+        a = ax[0, k]
+        show = [ln for ln in lines if ln["group"] == group]
+        if group == "remedy" and plain is not None:
+            show = [dict(plain, faint=True)] + show
+        for ln in show:
+            g = tab[tab["line"] == ln["prefix"]].sort_values("error_deg")
+            if len(g):
+                al = 0.35 if ln.get("faint") else 1.0
+                a.plot(g["error_deg"], g["baking_index"], marker="o", ms=4, ls=ln["style"], color=ln["color"], alpha=al, label=None if ln.get("faint") else ln["legend"])
+                if not ln.get("faint"):
+                    band(a, g["error_deg"], g["baking_lo"], g["baking_hi"], ln["color"], 0.12)
+        for i, name in enumerate(smoothers):
+            r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
+            if len(r):
+                a.axhline(r.iloc[0]["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} (smoother, no aid)" if k == 1 else None)
+        a.axhline(1.0, color="k", lw=0.8)
+        a.set_xlabel("initial heading error e (deg; the filter starts ±e off the truth)")
+        a.set_yscale("log")
+        a.set_xticks(errors)
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7, loc="upper left")
+        a.set_title(title, fontsize=10)
+    ax[0, 0].set_ylabel("baking index: RMS at the end / RMS from an honest ±1° start")
+    fig.suptitle(f"{fmt(T / 60)} min, {runs} runs per point, 95% paired bootstrap bands", fontsize=10)
     fails = []
     for ln in disease:
-        e_bake = _first(tab, ln["prefix"], lambda g: g["baking_lo"] > BAKES)
-        e_fail = _first(tab, ln["prefix"], lambda g: g["converged_end_frac"] < CONVERGED)
-        worst = tab[tab["line"] == ln["prefix"]].sort_values("baking_index").iloc[-1] if (tab["line"] == ln["prefix"]).any() else None
-        fails.append((ln, e_bake, e_fail, worst))
+        g = tab[tab["line"] == ln["prefix"]].sort_values("error_deg")
+        if not len(g):
+            continue
+        own = g["linear_prior_index"] < BAKES  # errors where the prior alone would not show as baking
+        e_bake = _first_of(g, (g["baking_lo"] > BAKES * g["linear_prior_index"]) & own)
+        e_fail = _first_of(g, (g["converged_end_frac"] < CONVERGED) & own)
+        prior = g[~own]
+        worst = g.sort_values("baking_index").iloc[-1]
+        fails.append((ln, e_bake, e_fail, worst, prior))
     txt = (
-        f"Baking index: the RMS error of the initial heading after {fmt(T / 60)} min divided by the RMS of the same filter started at the truth ({o.get('reference_note', 'the reference run')}), "
-        f"on the same {runs} records (a paired bootstrap gives the band). 1 means the start left no trace; the smoothers are drawn against the plain EKF's reference. "
-        + " ".join(
-            f"{ln['legend']}: bakes measurably (index interval above {fmt(BAKES)}) from ±{fmt(eb)}°" + (f", fails (fewer than {pct(CONVERGED)} of runs within 3σ and 1° at the end) from ±{fmt(ef)}°" if np.isfinite(ef) else f", yet at least {pct(CONVERGED)} of runs converge at every error")
-            + (f"; worst ±{fmt(w['error_deg'])}°, index {_bi(w)}." if w is not None else ".")
-            if np.isfinite(eb)
-            else f"{ln['legend']}: no measurable baking up to ±{fmt(max(errors))}° (worst index {_bi(w)} at ±{fmt(w['error_deg'])}°)."
-            for ln, eb, ef, w in fails
-        )
+        f"Baking index: the RMS error of the initial heading after {fmt(T / 60)} min divided by the RMS of the same filter started close to the truth ({o.get('reference_note', 'the reference run')}), "
+        f"on the same {runs} records (a paired bootstrap gives the band). 1 means the start left no trace; the smoothers (no aid) are drawn against the plain EKF's reference. "
+        f"A line bakes measurably where the lower end of its interval exceeds {fmt(BAKES)}× what a linear filter would keep from the same prior (I_p/(I_p + I_d) of the offset: 1 for an honest prior, "
+        f"more for an overconfident one); it fails where fewer than {pct(CONVERGED)} of runs end within 3σ and 1° of the truth. "
+        + " ".join(_fail_text(ln, eb, ef, w, pr, errors) for ln, eb, ef, w, pr in fails)
     )
     R.figure(fig, "baking_index", "Fig. 1 — Baking index against the initial heading error, one line per estimator", txt)
-    show = tab.copy()
-    R.table(show[["estimator", "group", "error_deg", "runs", "rms_end_deg", "rms_reference_deg", "baking_index", "baking_lo", "baking_hi", "converged_end_frac", "nees_end_mean", "max_abs_err_end_deg"]], "baking_index", f"Table 1 — baking index per estimator and error at {fmt(T / 60)} min (95% paired bootstrap interval)", "", inline=True)
+    grid = tab[tab["group"] != "smoother"].copy()
+    grid["cell"] = [f"{fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]" for _, r in grid.iterrows()]
+    order = [ln["prefix"] for ln in lines]
+    piv = grid.pivot_table(index="line", columns="error_deg", values="cell", aggfunc="first").reindex([x for x in order if x in set(grid["line"])])
+    piv.columns = [f"±{fmt_e(c)}°" for c in piv.columns]
+    piv.insert(0, "estimator", [next(ln["legend"] for ln in lines if ln["prefix"] == x) for x in piv.index])
+    sm = tab[tab["group"] == "smoother"]
+    for _, r in sm.iterrows():
+        piv.loc[r["line"]] = [r["legend"]] + [f"{fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]"] * (piv.shape[1] - 1)
+    R.table(piv.reset_index(drop=True), "baking_index_grid", f"Table 1 — baking index [95% paired bootstrap interval] per estimator and error at {fmt(T / 60)} min ({runs} runs per point; the smoothers take no aid, so one value)", "", inline=True)
+    R.table(tab, "baking_index", "Table 2 — the same, with the RMS, its reference, the fraction converged, NEES and the index a linear filter would show from the prior alone", "", inline=False)
 
     # --- the disease ----------------------------------------------------------------------------------
     R.heading("The disease: one linearisation", 2)
@@ -252,9 +293,9 @@ def render(R):
                 a.set_xlabel("time (min, log scale)")
     ax[0, 0].set_ylabel("RMS initial-heading error (deg)")
     ax[1, 0].set_ylabel("mean NEES (initial heading)")
-    h, lab = ax[0, -1].get_legend_handles_labels()
+    h, lab = _handles(ax)
     fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=4)
-    txt = _time_text(s, disease, smoothers, panels, T)
+    txt = _time_text(s, disease, smoothers, panels, T) + (" " + o["disease_why"] if o.get("disease_why") else "")
     R.figure(fig, "disease_vs_time", "Fig. 2 — Single-linearisation filters over time: RMS (top) and mean NEES (bottom), honest (solid) and overconfident (dashed) priors", txt)
 
     fig, ax = figure(1, 3, w=4.0, h=3.6)
@@ -293,7 +334,7 @@ def render(R):
         for e, lab in sorted(ln["labels"].items()):
             rec.append({"estimator": lab, "error_deg": e, "reference": ln["reference"], "within_2x_reference_from_s": recovery_time(s, lab, ln["reference"])})
     rec = pd.DataFrame(rec)
-    R.table(rec, "recovery", f"Table 2 — how long each filter stays wrong: the first evaluation time from which its RMS stays within {fmt(RECOVER)}× its reference's (NaN: not by {fmt(T / 60)} min)", "", inline=False)
+    R.table(rec, "recovery", f"Table 3 — how long each filter stays wrong: the first evaluation time from which its RMS stays within {fmt(RECOVER)}× its reference's (NaN: not by {fmt(T / 60)} min)", "", inline=False)
 
     # --- the remedies ---------------------------------------------------------------------------------
     R.heading("The remedies, on the same records", 2)
@@ -319,32 +360,56 @@ def render(R):
         a.set_xlabel("time (min, log scale)")
         a.grid(True, which="both", alpha=0.3)
     ax[0, 0].set_ylabel("RMS initial-heading error (deg)")
-    h, lab = ax[0, -1].get_legend_handles_labels()
+    h, lab = _handles(ax)
     fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=3)
-    R.figure(fig, "remedies_vs_time", "Fig. 4 — The remedies over time at the errors where the plain filter bakes", _remedy_text(tab, plain, remedies, smoothers, s, big, T))
+    R.figure(fig, "remedies_vs_time", "Fig. 4 — The remedies over time at the errors where the plain filter bakes", _remedy_text(tab, plain, remedies, smoothers, s, big, T, df, o.get("smoother_why", "")))
 
     # --- process noise: gain and cost -------------------------------------------------------------------
     qline = o.get("process_noise_line")
     q_at = o.get("process_noise_at_deg")
     scales = [float(q) for q in o.get("process_noise_scales", [])]
+    small_e = min(errors) if errors else 1.0
     qrows = []
     for q in scales:
         pre = qline if q == 1 else f"{qline} q{fmt_e(q)}"
-        lab, ref = f"{pre} e={fmt_e(q_at)}", f"{pre} ref"
-        if lab in labels and ref in labels:
-            a_ = _end_errors(df, lab, T)
-            b_ = _end_errors(df, ref, T)
-            j = a_.index.intersection(b_.index)
-            r0, lo0, hi0 = paired_ratio(b_.loc[j], _end_errors(df, f"{qline} ref", T).loc[j]) if f"{qline} ref" in labels else (np.nan,) * 3
-            r, lo, hi = paired_ratio(a_.loc[j], b_.loc[j])
-            rt = end.loc[ref, "rms_initial_deg"]
-            ra = end.loc[lab, "rms_initial_deg"]
-            qrows.append({"process_noise_scale": q, "rms_at_truth_deg": rt, "cost_vs_q1": r0, "cost_lo": lo0, "cost_hi": hi0, f"rms_from_{fmt_e(q_at)}deg": ra, "rms_from_lo": end.loc[lab, "rms_initial_lo"], "rms_from_hi": end.loc[lab, "rms_initial_hi"], "baking_index": r, "baking_lo": lo, "baking_hi": hi, "nees_at_truth": end.loc[ref, "nees_initial_mean"], f"nees_from_{fmt_e(q_at)}deg": end.loc[lab, "nees_initial_mean"], "recovery_s": recovery_time(s, lab, f"{qline} ref" if f"{qline} ref" in labels else ref)})
+        lab, small, truth = f"{pre} e={fmt_e(q_at)}", f"{pre} e={fmt_e(small_e)}", f"{pre} ref"
+        lab1, small1 = f"{qline} e={fmt_e(q_at)}", f"{qline} e={fmt_e(small_e)}"
+        if not all(x in labels for x in (lab, small, lab1, small1)):
+            continue
+        A, S, A1, S1 = (_end_errors(df, x, T) for x in (lab, small, lab1, small1))
+        j = A.index.intersection(S.index).intersection(A1.index).intersection(S1.index)
+        c, clo, chi = paired_ratio(S.loc[j], S1.loc[j])
+        g, glo, ghi = paired_ratio(A.loc[j], A1.loc[j])
+        r, lo, hi = paired_ratio(A.loc[j], S.loc[j])
+        qrows.append(
+            {
+                "process_noise_scale": q,
+                f"rms_from_{fmt_e(small_e)}deg": end.loc[small, "rms_initial_deg"],
+                "cost_vs_q1": c,
+                "cost_lo": clo,
+                "cost_hi": chi,
+                f"rms_from_{fmt_e(q_at)}deg": end.loc[lab, "rms_initial_deg"],
+                "rms_from_lo": end.loc[lab, "rms_initial_lo"],
+                "rms_from_hi": end.loc[lab, "rms_initial_hi"],
+                "gain_vs_q1": g,
+                "gain_lo": glo,
+                "gain_hi": ghi,
+                "baking_index": r,
+                "baking_lo": lo,
+                "baking_hi": hi,
+                "rms_at_truth_deg": end.loc[truth, "rms_initial_deg"] if truth in end.index else np.nan,
+                f"nees_from_{fmt_e(small_e)}deg": end.loc[small, "nees_initial_mean"],
+                f"nees_from_{fmt_e(q_at)}deg": end.loc[lab, "nees_initial_mean"],
+                "nees_at_truth": end.loc[truth, "nees_initial_mean"] if truth in end.index else np.nan,
+                "recovery_s": recovery_time(s, lab, small),
+            }
+        )
     if qrows:
         qt = pd.DataFrame(qrows)
         fig, ax = figure(1, 2, w=4.6, h=3.6)
         a = ax[0, 0]
-        a.plot(qt["process_noise_scale"], qt["rms_at_truth_deg"], "o-", color="0.3", label="started at the truth (the cost)")
+        a.plot(qt["process_noise_scale"], qt[f"rms_from_{fmt_e(small_e)}deg"], "o-", color="0.3", label=f"started ±{fmt_e(small_e)}° off, σ = {fmt_e(small_e)}° (the cost)")
+        a.plot(qt["process_noise_scale"], qt["rms_at_truth_deg"], "x:", color="0.6", label="started at the truth, σ = 1° (prior mean = truth)")
         a.plot(qt["process_noise_scale"], qt[f"rms_from_{fmt_e(q_at)}deg"], "o--", color=plain["color"] if plain else "C1", label=f"started ±{fmt_e(q_at)}° off (the gain)")
         band(a, qt["process_noise_scale"], qt["rms_from_lo"], qt["rms_from_hi"], plain["color"] if plain else "C1", 0.12)
         for i, name in enumerate(smoothers):
@@ -359,7 +424,8 @@ def render(R):
         a.legend(fontsize=7)
         a = ax[0, 1]
         a.axhspan(nlo, nhi, color="0.85", label=f"95% χ² band ({runs} runs)")
-        a.plot(qt["process_noise_scale"], qt["nees_at_truth"], "o-", color="0.3", label="started at the truth")
+        a.plot(qt["process_noise_scale"], qt[f"nees_from_{fmt_e(small_e)}deg"], "o-", color="0.3", label=f"started ±{fmt_e(small_e)}° off")
+        a.plot(qt["process_noise_scale"], qt["nees_at_truth"], "x:", color="0.6", label="started at the truth")
         a.plot(qt["process_noise_scale"], qt[f"nees_from_{fmt_e(q_at)}deg"], "o--", color=plain["color"] if plain else "C1", label=f"started ±{fmt_e(q_at)}° off")
         a.set_xscale("log")
         a.set_yscale("log")
@@ -367,10 +433,10 @@ def render(R):
         a.set_ylabel("mean NEES at the end")
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
-        R.figure(fig, "process_noise", f"Fig. 5 — Inflated process noise on the single-linearisation EKF: what it buys from ±{fmt_e(q_at)}° and what it costs started at the truth", _noise_text(qt, q_at, T, crlb_end))
-        R.table(qt, "process_noise", "Table 3 — process-noise sweep of the single-linearisation EKF at the end of the record", "", inline=True)
+        R.figure(fig, "process_noise", f"Fig. 5 — Inflated process noise on the single-linearisation EKF: what it buys from ±{fmt_e(q_at)}° and what it costs from ±{fmt_e(small_e)}°", _noise_text(qt, q_at, small_e, T, crlb_end))
+        R.table(qt, "process_noise", "Table 4 — process-noise sweep of the single-linearisation EKF at the end of the record", "", inline=True)
 
-    R.table(s[[c for c in COLS if c in s.columns]], "aiding", "Table 4 — every configuration at every evaluation time", "", inline=False)
+    R.table(s[[c for c in COLS if c in s.columns]], "aiding", "Table 5 — every configuration at every evaluation time", "", inline=False)
 
 
 # --- text ------------------------------------------------------------------------------------------------
@@ -392,9 +458,9 @@ def _physics_text(tab, disease, s, T, crlb_end, over, errors):
         "Why a single linearisation bakes. The heading is seen only through the Earth rate: the levelling measurement predicts how gravity turns in the body as the Earth carries the "
         "platform round, and that prediction is linearised about the current heading estimate. About a heading ψ̂ off the truth by δ, the linearised measurement model is the true one "
         "turned by δ: the filter reads a component of the Earth-rate signal as tilt and gyro bias instead of heading, by an amount that grows like 1 − cos δ and sin δ, and it stores the "
-        "resulting information — the covariance and the cross-covariances with the biases — with those wrong Jacobians. Marginalising the past keeps only that Gaussian summary: later "
+        "resulting information — the covariance and the cross-covariances with the biases — with those wrong Jacobians. At δ = 180° the heading gradient (sin δ) vanishes: the linearised model sees almost nothing to correct and only noise pushes the estimate off the saddle. Marginalising the past keeps only that Gaussian summary: later "
         "updates, linearised near the truth, cannot undo the bias it carries, they only outweigh it. The early estimate is poor for a reason the filter cannot escape: "
-        f"started at the truth with σ = 1°, the plain filter's RMS is {fmt(early)}° after {fmt(t0)} s (the Earth rate has said little yet), and {fmt(r_ref)}° after {fmt(T / 60)} min (CRLB {fmt(crlb_end)}°); "
+        f"started ±1° off with σ = 1°, the plain filter's RMS is {fmt(early)}° after {fmt(t0)} s (the Earth rate has said little yet), and {fmt(r_ref)}° after {fmt(T / 60)} min (CRLB {fmt(crlb_end)}°); "
         "started δ off with an honest σ = δ, its first updates swing the heading by tens of degrees and relinearise it wherever they land. An overconfident prior (σ = e/"
         f"{fmt(over)}) adds the second mechanism: the gain on heading is P·Hᵀ/(H·P·Hᵀ + R), too small while P believes the prior, so the filter keeps the wrong heading long enough for the "
         "bias and tilt states to absorb the innovation, and it is sure of itself (NEES far above 1) while wrong. Part of that is the prior itself, not the linearisation: a linear "
@@ -432,32 +498,71 @@ def _end_text(tab, disease, errors, T):
     return f"After {fmt(T / 60)} min. " + ". ".join(parts) + "."
 
 
-def _remedy_text(tab, plain, remedies, smoothers, s, big, T):
+def _remedy_text(tab, plain, remedies, smoothers, s, big, T, df=None, smoother_why=""):
     out = []
     for e in big:
         seg = []
         rp = _row(tab, plain["prefix"], e) if plain else None
         if rp is not None:
-            seg.append(f"the plain filter ends at {fmt(rp['rms_end_deg'])}° (index {_bi(rp)})")
+            seg.append(f"the plain filter ends at {fmt(rp['rms_end_deg'])}° (index {_bi(rp)}, {pct(rp['converged_end_frac'])} converged)")
         for ln in remedies:
             r = _row(tab, ln["prefix"], e)
             if r is not None:
-                seg.append(f"{ln['legend']} {fmt(r['rms_end_deg'])}° (index {_bi(r)}, NEES {fmt(r['nees_end_mean'])})")
+                seg.append(f"{ln['legend']} {fmt(r['rms_end_deg'])}° (index {_bi(r)}, {pct(r['converged_end_frac'])} converged, NEES {fmt(r['nees_end_mean'])})")
         for name in smoothers:
             r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
             if len(r):
                 seg.append(f"{name} {fmt(r.iloc[0]['rms_end_deg'])}° (index {_bi(r.iloc[0])})")
         out.append(f"From ±{fmt_e(e)}°: " + "; ".join(seg) + ".")
+    if smoother_why:
+        out.append(smoother_why)
+    # each remedy against the plain filter on the same runs, at every error, and why (the spec's words)
+    if plain is not None and df is not None:
+        for ln in remedies:
+            parts, diffs = [], []
+            for e in sorted(set(ln["labels"]) & set(plain["labels"])):
+                a = _end_errors(df, ln["labels"][e], T)
+                b = _end_errors(df, plain["labels"][e], T)
+                j = a.index.intersection(b.index)
+                if len(j):
+                    r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
+                    parts.append(f"±{fmt_e(e)}° {fmt(r)} [{fmt(lo)}, {fmt(hi)}]")
+                    diffs.append(float(np.nanmax(np.abs(a.loc[j].to_numpy(float) - b.loc[j].to_numpy(float)))))
+            if not parts:
+                continue
+            same = max(diffs) < 1e-3
+            txt = f"{ln['legend']}: RMS over the plain filter's on the same runs " + ", ".join(parts)
+            txt += f" — identical on every run (largest difference {fmt(max(diffs))}°)." if same else "."
+            if ln.get("why"):
+                txt += " " + ln["why"]
+            out.append(txt)
     return " ".join(out)
 
 
-def _noise_text(qt, q_at, T, crlb_end):
+def _noise_text(qt, q_at, small_e, T, crlb_end):
     a, b = qt.iloc[0], qt.iloc[-1]
-    best = qt.loc[qt[f"rms_from_{fmt_e(q_at)}deg"].idxmin()]
+    col = f"rms_from_{fmt_e(q_at)}deg"
+    best = qt.loc[qt[col].idxmin()]
+    helps = qt[qt["gain_hi"] < 1.0]
+    hurts = qt[qt["gain_lo"] > 1.0]
+    verdict = (
+        "Inflating the noise buys a measurable gain from the bad start at " + ", ".join(f"×{fmt(r['process_noise_scale'])}" for _, r in helps.iterrows()) + ", "
+        if len(helps)
+        else f"No scale buys a measurable gain from ±{fmt_e(q_at)}° by {fmt(T / 60)} min (no interval of RMS(×q)/RMS(×1) lies below 1), "
+    )
+    verdict += ("and at " + ", ".join(f"×{fmt(r['process_noise_scale'])}" for _, r in hurts.iterrows()) + " it is measurably worse than doing nothing. ") if len(hurts) else "and none is measurably worse. "
     return (
-        f"Started at the truth, the steady-state RMS after {fmt(T / 60)} min goes from {fmt(a['rms_at_truth_deg'])}° at ×{fmt(a['process_noise_scale'])} to {fmt(b['rms_at_truth_deg'])}° at ×{fmt(b['process_noise_scale'])} "
-        f"(cost ×{fmt(b['cost_vs_q1'])} [{fmt(b['cost_lo'])}, {fmt(b['cost_hi'])}]; CRLB {fmt(crlb_end)}°): more process noise tells the filter to forget the Earth-rate information it gathered, and it does. "
-        f"Started ±{fmt_e(q_at)}° off, the RMS is {fmt(a[f'rms_from_{fmt_e(q_at)}deg'])}° at ×1 and lowest, {fmt(best[f'rms_from_{fmt_e(q_at)}deg'])}°, at ×{fmt(best['process_noise_scale'])}; "
-        "the baking index (against the same scale started at the truth) per scale: " + ", ".join(f"×{fmt(r['process_noise_scale'])} {fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]" for _, r in qt.iterrows()) + ". "
-        "It forgets the bad early linearisation and the good information alike: what it buys against baking it pays in steady-state accuracy — the paper's \"crude\" remedy."
+        f"Cost: started ±{fmt_e(small_e)}° off with an honest σ (no baking), the steady-state RMS after {fmt(T / 60)} min goes from {fmt(a[f'rms_from_{fmt_e(small_e)}deg'])}° at ×{fmt(a['process_noise_scale'])} to {fmt(b[f'rms_from_{fmt_e(small_e)}deg'])}° at ×{fmt(b['process_noise_scale'])} "
+        f"(×{fmt(b['cost_vs_q1'])} [{fmt(b['cost_lo'])}, {fmt(b['cost_hi'])}], paired; CRLB {fmt(crlb_end)}°)" + (
+            ": more process noise tells the filter the attitude wanders, so it discounts the Earth-rate information it has gathered. "
+            if b["cost_lo"] > 1.0
+            else " — not a measurable cost at this scale and length. "
+        )
+        + "RMS(×q)/RMS(×1) from that start: " + ", ".join(f"×{fmt(r['process_noise_scale'])} {fmt(r['cost_vs_q1'])} [{fmt(r['cost_lo'])}, {fmt(r['cost_hi'])}]" for _, r in qt.iterrows() if r["process_noise_scale"] != 1) + ". "
+        + (f"Started exactly at the truth the same sweep looks free or better ({fmt(a['rms_at_truth_deg'])}° → {fmt(b['rms_at_truth_deg'])}°, NEES {fmt(a['nees_at_truth'])} → {fmt(b['nees_at_truth'])}): the inflated noise decouples the cloned initial heading from the data, and a clone left at its prior keeps a prior whose mean is the truth — which is why the reference of the baking index is an honest ±{fmt_e(small_e)}° start, not the truth. " if np.isfinite(b["rms_at_truth_deg"]) else "")
+        + f"Gain: started ±{fmt_e(q_at)}° off, the RMS is {fmt(a[col])}° at ×1 and lowest, {fmt(best[col])}°, at ×{fmt(best['process_noise_scale'])}; RMS(×q)/RMS(×1) on the same records: "
+        + ", ".join(f"×{fmt(r['process_noise_scale'])} {fmt(r['gain_vs_q1'])} [{fmt(r['gain_lo'])}, {fmt(r['gain_hi'])}]" for _, r in qt.iterrows() if r["process_noise_scale"] != 1)
+        + ". "
+        + verdict
+        + "The inflated filter forgets the bad early linearisation and the good information alike — the paper's \"crude\" remedy: what it might buy against baking it pays in steady-state accuracy."
     )
