@@ -67,7 +67,6 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from scenarios import ScenarioSpec, SpecError
 

@@ -16,7 +16,6 @@ from scipy import stats
 from scipy.spatial.transform import Rotation
 
 from scenarios import ScenarioSpec, SpecError, generate, sensor_model
-from scenarios import sensors
 from scenarios.sensors import GRADE_TABLE
 
 # ---------------------------------------------------------------------------------------- references

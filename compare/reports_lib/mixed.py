@@ -20,7 +20,7 @@ import pandas as pd
 
 from compare.report import fmt
 
-from .common import color_of, declarations, figure, minutes, point_value, ratio, stats
+from .common import color_of, declarations, figure, minutes, ratio, stats
 
 EPS = 0.1
 AXIS_COLORS = {"x": "#1f77b4", "y": "#ff7f0e", "z": "#2ca02c", "accel": "#7f7f7f"}
@@ -148,7 +148,7 @@ def render(R):
     if np.isfinite(fg).any() and np.isfinite(sg).any():
         worse = [gr for gr, f_, s_ in zip(grades, fg, sg) if np.isfinite(f_) and np.isfinite(s_) and f_ > 1.0 and f_ > tol * s_]
         txt += (
-            f"The paper expects tilt to degrade a filter more than a smoother in a mixed IMU (projection of the poor axes onto heading, baked in by marginalisation): "
+            "The paper expects tilt to degrade a filter more than a smoother in a mixed IMU (projection of the poor axes onto heading, baked in by marginalisation): "
             + (
                 f"the filters' RMS grows faster with tilt, beyond sampling error (×{fmt(tol)} for {runs} runs per point), for {', '.join(worse)}."
                 if worse

@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 
 from compare.metrics import nees_summary
-from compare.report import fmt, pct
+from compare.report import fmt
 
-from .common import band, color_of, declarations, figure, last_time, minutes, ratio, stats
+from .common import color_of, declarations, figure, last_time, minutes, ratio, stats
 
 
 def render(R):
