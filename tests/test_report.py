@@ -374,3 +374,21 @@ def test_html_renders_in_a_real_browser(rendered, name, tmp_path):
     assert int(m.group(1)) == len(man["figures"])
     separators = re.findall(r"^\|[-:| ]+\|$", md, flags=re.M)  # one per Markdown table
     assert int(m.group(2)) == len(separators)
+
+
+def _committed_reports():
+    return sorted(p.parent.parent.name for p in (ROOT / "reports").glob("*/runs/*.parquet") if not p.parent.parent.name.endswith(("-quick", "-test")))
+
+
+@pytest.mark.parametrize("name", sorted(set(_committed_reports())))
+def test_a_committed_report_re_renders_from_its_committed_runs_alone(name):
+    """Every run a committed report needs is in its runs/ with the key today's code gives it: a fresh
+    clone re-renders it without computing (after a change to the code that makes rows, re-render it)."""
+    from compare.store import read_committed
+
+    spec = load_spec(name)
+    for cid in spec.campaigns:
+        camp = spec.campaign(cid, "full")
+        have = set(read_committed(ROOT / "reports" / name / "runs" / f"{camp.name}.parquet")["key"])
+        missing = set(camp.keys()) - have
+        assert not missing, f"reports/{name}: {len(missing)} of {len(camp.keys())} runs of {camp.name} are not among its committed runs (made by other code, or a new configuration): run 'northbench report {name}'"
