@@ -352,6 +352,22 @@ def cmd_run(a) -> int:
     return run_command(a)
 
 
+def cmd_store(a) -> int:
+    from .store import DEFAULT_RESULTS, NAME_RE, ResultsStore
+
+    root = Path(a.results or DEFAULT_RESULTS)
+    if not root.is_dir():
+        raise CLIError(f"--results {root}: no results store there")
+    names = a.campaigns or sorted(d.name for d in root.iterdir() if d.is_dir() and NAME_RE.match(d.name))
+    for n in names:
+        if not NAME_RE.match(n) or not (root / n).is_dir():
+            raise CLIError(f"{root / n}: no such campaign in the store")
+    for n in names:
+        runs, merged = ResultsStore(root, n).compact()
+        print(f"{root / n}: {runs} run(s) in compacted.pq ({merged} file(s) merged)")
+    return 0
+
+
 def cmd_report(a) -> int:
     from .report import report_command
 
@@ -419,6 +435,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="few runs per point")
     r.set_defaults(func=cmd_run)
 
+    sp = sub.add_parser("store", help="maintain the results store (compact: one file per campaign)")
+    sp.add_argument("action", choices=["compact"])
+    sp.add_argument("campaigns", nargs="*", help="campaign names (default: every campaign in the store)")
+    sp.add_argument("--results", help="results directory (default ./results)")
+    sp.set_defaults(func=cmd_store)
     rp = sub.add_parser("report", help="render a report into reports/NAME/")
     rp.add_argument("name", help="report name (reports/NAME.toml)")
     rp.add_argument("--quick", action="store_true", help="few runs per point (<= 2 min)")

@@ -244,7 +244,7 @@ def run_campaign(
     all_keys = camp.keys(quick)
     st.planned = len(all_keys)
     done = store.scan(set(all_keys), retire=True)
-    stale_ids = store.retired_run_ids(set(camp.run_ids(quick)))
+    stale_ids = store.retired_run_ids(set(camp.run_ids(quick)), all_keys)
     kept = read_committed(committed, all_keys) if committed is not None else None
     from_commit = set(kept["key"]) - done if kept is not None and len(kept) else set()
     done |= from_commit

@@ -14,6 +14,11 @@ campaign no longer has (its configuration changed, or an estimator's version or 
 renamed to ``<key>.parquet.stale`` when the campaign is run, so ``load`` and any ``*.parquet`` glob see
 exactly the current runs; they are renamed back, not recomputed, if that configuration returns.
 
+Compaction (``northbench store compact``, ``ResultsStore.compact``) merges a campaign's run files into
+one ``compacted.pq`` in its directory (read in one go instead of a file per run); runs computed later
+go to files of their own again, so a compacted campaign still resumes, and the next compaction merges
+them. Stale rows in it are not served: only the keys a campaign asks for are read.
+
 Schema (one row per run × evaluation time; angles in degrees, biases in °/h):
 
 column                           type      meaning
@@ -82,6 +87,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 DEFAULT_RESULTS = "results"
+COMPACTED = "compacted.pq"  # a campaign's compacted runs (``northbench store compact``)
 SUFFIX = ".parquet"
 STALE = ".stale"
 _TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")
@@ -259,14 +265,44 @@ class ResultsStore:
             if revive:
                 os.replace(entry.path, self.path(key))
             done.add(key)
+        compacted = _compacted_keys(self.dir / COMPACTED)
+        done |= compacted if wanted is None else compacted & wanted
         return done
 
-    def retired_run_ids(self, run_ids) -> set[str]:
+    def compact(self) -> tuple[int, int]:
+        """Merge the campaign's run files into one compacted file; → (runs in it, files merged).
+
+        The compacted file is written atomically before the files it replaces are removed: a compaction
+        killed half way leaves both, and the rows of a key are then read from its own file.
+        Resumability is kept: new runs go to files of their own, and the next compaction merges them.
+        """
+        files = sorted(self.dir.glob(f"*{SUFFIX}")) if self.dir.is_dir() else []
+        new = _load_dir(self.dir)
+        if not len(new):
+            return len(_compacted_keys(self.dir / COMPACTED)), 0
+        old = read_committed(self.dir / COMPACTED)
+        both = pd.concat([old[~old["key"].isin(set(new["key"]))], new], ignore_index=True) if len(old) else new
+        write_compacted(both, self.dir / COMPACTED)
+        for f in files:
+            try:
+                f.unlink()
+            except OSError:
+                pass
+        return both["key"].nunique(), len(files)
+
+    def retired_run_ids(self, run_ids, keys_now=None) -> set[str]:
         """The run identities among ``run_ids`` held by retired (``*.stale``) files: rows of those runs
         made by other code (or an earlier configuration), which the campaign now recomputes."""
         if not self.dir.is_dir():
             return set()
         wanted, found = set(run_ids), set()
+        comp = self.dir / COMPACTED
+        if comp.is_file() and keys_now is not None:
+            try:
+                t = pq.read_table(comp, columns=["key", "run_id"]).to_pandas()
+                found.update(x for x in t.loc[~t["key"].isin(set(keys_now)), "run_id"].unique() if x in wanted)
+            except Exception:
+                pass
         for entry in os.scandir(self.dir):
             if not entry.name.endswith(SUFFIX + STALE):
                 continue
@@ -278,7 +314,13 @@ class ResultsStore:
         return found
 
     def load(self, keys=None) -> pd.DataFrame:
-        return _load_dir(self.dir, keys)
+        files = _load_dir(self.dir, keys)
+        comp = read_committed(self.dir / COMPACTED, keys)
+        if not len(comp):
+            return files
+        comp = comp[~comp["key"].isin(set(files["key"]))] if len(files) else comp
+        df = pd.concat([comp, files], ignore_index=True) if len(files) else comp
+        return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
 def _check_table(table: pa.Table, key: str, path) -> None:
@@ -290,6 +332,16 @@ def _check_table(table: pa.Table, key: str, path) -> None:
     keys = set(table.column("key").to_pylist())
     if keys != {key}:
         raise ValueError(f"{path}: holds keys {sorted(keys)[:3]}, not its own {key}")
+
+
+def _compacted_keys(path: Path) -> set[str]:
+    if not path.is_file():
+        return set()
+    try:
+        return set(pq.read_table(path, columns=["key"]).column("key").unique().to_pylist())
+    except Exception as e:
+        warnings.warn(f"{path}: unreadable compacted runs ignored ({' '.join(str(e).split())[:160]}); their runs will be recomputed", StoreWarning, stacklevel=3)
+        return set()
 
 
 def _remove_stale_tmp(path: str) -> None:
@@ -385,10 +437,10 @@ def load(results_dir=None, campaign: str | None = None) -> pd.DataFrame:
     """
     root = Path(results_dir if results_dir is not None else DEFAULT_RESULTS)
     if campaign is not None:
-        return _load_dir(root / campaign)
+        return ResultsStore(root, campaign).load()
     if not root.is_dir():
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    frames = [f for f in (_load_dir(d) for d in sorted(root.iterdir()) if d.is_dir()) if len(f)]
+    frames = [f for f in (ResultsStore(root, d.name).load() for d in sorted(root.iterdir()) if d.is_dir() and NAME_RE.match(d.name)) if len(f)]
     if not frames:
         return pd.DataFrame(columns=FIXED_COLUMNS)
     df = pd.concat(frames, ignore_index=True)

@@ -325,3 +325,29 @@ def test_sigkill_midway_then_resume_matches_uninterrupted(tmp_path):
     m = re.search(r"(\d+) computed, (\d+) already stored", r.stdout)
     assert m and int(m.group(1)) == planned - n_before and int(m.group(2)) == n_before
     pd.testing.assert_frame_equal(strip(ref), strip(load(out, "tiny")), check_exact=True)
+
+
+def test_compaction_keeps_rows_resumability_and_staleness(tmp_path):
+    from compare.store import COMPACTED, ResultsStore
+
+    camp = Campaign.from_toml(write(tmp_path, TINY.format(runs=3)))
+    ref = run_campaign(camp, executor="serial", results=tmp_path / "r")
+    store = ResultsStore(tmp_path / "r", "tiny")
+    runs, merged = store.compact()
+    assert runs == merged == len(camp.keys()) and not list(store.dir.glob("*.parquet")) and (store.dir / COMPACTED).is_file()
+    st = RunStats()
+    again = run_campaign(camp, executor="serial", results=tmp_path / "r", stats=st)
+    assert st.computed == 0 and st.stored == len(camp.keys())
+    strip = lambda df: df.drop(columns=["wall_time_s", "real_time_factor"]).sort_values(["key", "t_s"]).reset_index(drop=True)  # noqa: E731
+    pd.testing.assert_frame_equal(strip(ref), strip(again), check_exact=True)
+    # more runs: computed into files of their own beside the compacted ones, then merged again
+    more = Campaign.from_toml(write(tmp_path, TINY.format(runs=5)))
+    st = RunStats()
+    run_campaign(more, executor="serial", results=tmp_path / "r", stats=st)
+    assert st.stored == len(camp.keys()) and st.computed == len(more.keys()) - len(camp.keys())
+    assert store.compact() == (len(more.keys()), st.computed)
+    # a configuration that is no longer asked for is not served
+    fewer = Campaign.from_toml(write(tmp_path, TINY.format(runs=2)))
+    assert len(run_campaign(fewer, executor="serial", results=tmp_path / "r")["key"].unique()) == len(fewer.keys())
+    r = cli("store", "compact", "--results", str(tmp_path / "r"))
+    assert r.returncode == 0 and "compacted.pq" in r.stdout
