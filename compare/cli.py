@@ -378,6 +378,9 @@ def cmd_report(a) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="northbench", description="Gyrocompassing comparison suite: filters against smoothers, judged by the Cramér–Rao bound.")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
+    from .version import suite_version
+
+    p.add_argument("--version", action="version", version=f"northbench {suite_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     s = sub.add_parser("simulate", help="simulate an IMU log and its truth (LOG.truth.json)")

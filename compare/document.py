@@ -24,6 +24,7 @@ import pandas as pd
 
 from .report_spec import ReportError, ReportSpec
 from .store import read_committed
+from .version import suite_version
 
 # ---------------------------------------------------------------------------------------------------
 # the document
@@ -188,7 +189,7 @@ def _header(rep: Report, wall_s: float) -> list[str]:
         f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows made by other code), {stored} read from the results store (`{_relative(rep.results)}`) or the report's committed runs (`runs/`, {sum(r.committed for r in rep.runs.values())} of them).",
         f"- Estimator time summed over all {sum(r.planned for r in rep.runs.values())} runs in the store: {sum(r.estimator_s for r in rep.runs.values()):.0f} s "
         f"(what a render from an empty store costs in estimator time alone, before dividing by the workers; scenario generation and bounds come on top).",
-        f"- Estimator versions: {_versions(rep._data.values())}.",
+        f"- northbench {suite_version()}; estimator versions: {_versions(rep._data.values())}.",
         "- Runs per point: " + "; ".join(f"{r.name}: **{r.runs_per_point}** ({r.points} point(s) x {r.estimators} estimator config(s) = {r.planned} runs)" for r in rep.runs.values()) + ".",
     ]
     for n in rep.notes:

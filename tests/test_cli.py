@@ -302,3 +302,10 @@ def test_align_stops_at_its_deadline(good, monkeypatch, capsys):
     (line,) = [ln for ln in cap.err.splitlines() if ln.strip()]
     assert line.startswith(f"northbench: error: {good}: isam2 on 12001 samples") and "stopped after 0.05 s" in line
     assert "stopped after" in json.loads(cap.out)["error"]
+
+
+def test_version_is_the_distributions():
+    from importlib.metadata import version
+
+    r = subprocess.run([sys.executable, "-m", "compare.cli", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == f"northbench {version('northbench')}"

@@ -68,7 +68,7 @@ def test_every_figure_and_table_exists(rendered, name):
 def test_header_states_versions_runs_machine_wall_time(rendered, name):
     md = (rendered[name]["second"].out / "index.md").read_text()
     head = md.split("\n## ")[0]
-    assert "Estimator versions:" in head and re.search(r"\b(lm|ekf|coarse) \d", head)
+    assert "estimator versions:" in head and re.search(r"\b(lm|ekf|coarse) \d", head)
     assert "Runs per point:" in head and re.search(r"\*\*\d+\*\*", head)
     assert "cores" in head and "Wall time" in head
 
