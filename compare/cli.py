@@ -409,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("--estimator", help="estimator name (northbench list estimators); default isam2")
     al.add_argument("--bin", type=_float_in(0.01, 60, "a bin length in seconds"), help="preintegral bin length, s")
     al.add_argument("--compensation", choices=["exact", "zeroth"], help="Earth-rate compensation")
-    al.add_argument("--frame", default="FRD", help="body frame of the log: FRD, RFU or FLU")
+    al.add_argument("--frame", help="body frame of the log: FRD (default), RFU or FLU; stating it accepts gravity the frame does not expect (a unit mounted upside down) with a warning")
     al.add_argument("--increments", action="store_true", help="the log holds delta-angles (rad) and delta-velocities (m/s)")
     al.add_argument("--gyro-units", default="rad/s", choices=["rad/s", "deg/s"], help="units of the gyro columns")
     al.add_argument("--time-units", choices=["s", "ms", "us", "ns"], help="units of the time column (default s; giving s explicitly accepts a rate below 0.5 Hz)")

@@ -111,7 +111,7 @@ def add_parsers(sub) -> None:
     n.add_argument("--figure", help="Allan-deviation PNG (default: beside -o)")
     n.add_argument("--summary", help="Markdown summary (default: beside -o)")
     n.add_argument("--name", help="name written into the noise file")
-    n.add_argument("--frame", default="FRD", help="body frame of the log: FRD, RFU or FLU")
+    n.add_argument("--frame", help="body frame of the log: FRD (default), RFU or FLU")
     n.add_argument("--increments", action="store_true", help="the log holds delta-angles (rad) and delta-velocities (m/s)")
     n.add_argument("--gyro-units", default="rad/s", choices=["rad/s", "deg/s"], help="units of the gyro columns")
     n.add_argument("--json", action="store_true", help="print one JSON object (gyro, accel, duration_s)")

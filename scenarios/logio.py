@@ -337,7 +337,7 @@ def _row(k: int, time: np.ndarray | None = None) -> str:
 def read_log(
     path,
     *,
-    frame: str = "FRD",
+    frame: str | None = None,
     increments: bool = False,
     gyro_units: str = "rad/s",
     time_units: str | None = None,
@@ -346,7 +346,8 @@ def read_log(
 ) -> ImuRecord:
     """Read and validate an IMU log; return an FRD ``ImuRecord`` in s, rad/s and m/s².
 
-    frame: body frame of the file ("FRD", "RFU" or "FLU", case-insensitive).
+    frame: body frame of the file ("FRD", "RFU" or "FLU", case-insensitive); None: FRD, not stated
+        (gravity contradicting it is then refused rather than warned on).
     increments: the sensor columns hold delta-angles (rad) / delta-velocities (m/s) over
         (t_{k−1}, t_k]; they are divided by dt_k (row 0: the median period).
     gyro_units: "rad/s" (default) or "deg/s" (converted; the deg/s plausibility check is skipped).
@@ -365,7 +366,8 @@ def read_log(
         what = "a directory" if os.path.isdir(spath) else "not a regular file"
         raise _fail(spath, f"{what}, not a regular file; expected an IMU log (.csv, .parquet or .pq)")
     fmt = log_format(spath)
-    fname, perm, signs = _frame(spath, frame)
+    frame_explicit = frame is not None
+    fname, perm, signs = _frame(spath, "FRD" if frame is None else frame)
     units = gyro_units.strip().lower() if isinstance(gyro_units, str) else gyro_units
     if units not in _GYRO_UNITS:
         raise _fail(spath, f"unknown gyro_units {gyro_units!r}; expected 'rad/s' or 'deg/s'")
@@ -561,8 +563,10 @@ def read_log(
                 )
 
     # ---- frame: gravity's axis and sign against the frame claimed
-    for f in plaus.check_frame(raw_accel, accel_axes, fname, FRAMES):
-        raise _fail(spath, f.message)
+    for f in plaus.check_frame(raw_accel, accel_axes, fname, FRAMES, explicit=frame_explicit):
+        if f.level == "error":
+            raise _fail(spath, f.message)
+        found.append(f)
     found += plaus.check_gyro_noise(gyro, gyro_axes, dt, duration, accel=accel, accel_axes=accel_axes, time_units=tunits)
     for f in found:
         if f.level == "warning":

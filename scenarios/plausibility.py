@@ -263,9 +263,16 @@ def _frames_with_vertical(axis: int, sign: float, frames) -> list[str]:
     return out
 
 
-def check_frame(raw_accel: np.ndarray, accel_axes, frame: str, frames) -> list[Finding]:
-    """Refuse a log whose gravity contradicts ``frame``: ``raw_accel`` are the file's columns (before
-    frame conversion), ``frames`` the map name → (perm, signs) of ``scenarios.logio.FRAMES``."""
+def check_frame(raw_accel: np.ndarray, accel_axes, frame: str, frames, explicit: bool = False) -> list[Finding]:
+    """Gravity's axis and sign against ``frame``: ``raw_accel`` are the file's columns (before frame
+    conversion), ``frames`` the map name → (perm, signs) of ``scenarios.logio.FRAMES``.
+
+    A vertical z axis of the wrong sign is what a log in another frame looks like (an RFU log read as
+    FRD): refused, naming the frames the data fit, unless the frame was given explicitly (``explicit``:
+    the user says so — a unit mounted upside down), then a warning. A vertical x or y axis fits no
+    supported frame, but it is also a real mounting (a unit on its side, pitched or rolled steeply; the
+    estimators level from gravity in any attitude): a warning.
+    """
     if not all(accel_axes):
         return []
     v = vertical_axis(raw_accel)
@@ -284,12 +291,14 @@ def check_frame(raw_accel: np.ndarray, accel_axes, frame: str, frames) -> list[F
         tail = f"the data look like {' or '.join(fits)}: pass {alts}"
         if len(fits) > 1:
             tail += " (they differ by 90° of heading: check which axis points forward)"
-        return [Finding("error", f"columns accel_x, accel_y, accel_z: {reads}, but {claimed}; {tail}")]
+        if explicit:
+            return [Finding("warning", f"columns accel_x, accel_y, accel_z: {reads}, but {claimed}: a unit mounted upside down? (if not, {tail})")]
+        return [Finding("error", f"columns accel_x, accel_y, accel_z: {reads}, but {claimed}; {tail}, or pass --frame {frame} if the unit is mounted upside down")]
     return [
         Finding(
-            "error",
-            f"columns accel_x, accel_y, accel_z: {reads}, but {claimed}; no supported frame ({', '.join(frames)}) "
-            f"has a vertical {ax} axis: reorder the columns so that z is vertical",
+            "warning",
+            f"columns accel_x, accel_y, accel_z: {reads}: the unit lies on its side or is steeply tilted; if the columns "
+            f"are in another order than {frame}'s, reorder them so that z is vertical",
         )
     ]
 

@@ -192,8 +192,6 @@ CARELESS = [
     ("ns", [], ["column 'time'", "--time-units ns (100 Hz, 300 s)"]),
     ("rfu", [], ["accel_z", "the data look like RFU or FLU", "--frame RFU"]),
     ("flu", [], ["the data look like RFU or FLU", "--frame FLU"]),
-    ("st", ["--frame", "RFU"], ["frame RFU", "the data look like FRD: pass --frame FRD"]),
-    ("sideways", [], ["accel_x", "vertical x axis", "reorder the columns"]),
     ("increments", [], ["0.098", "look like delta-velocities", "pass --increments"]),
     ("st", ["--increments"], ["980.3", "not increments: drop --increments"]),
     ("days", [], ["3 days", "--allow-long", "--time-units ms (1000 Hz"]),
@@ -219,6 +217,46 @@ def test_careless_log_refused_at_once(static_log, tmp_path, startup, kind, extra
     assert list(o) == ["error"] and o["error"] == lines[0][len("northbench: error: "):]
     assert took < startup + 2.0, (took, startup)
     assert sorted(os.listdir(tmp_path)) == before
+
+
+@pytest.mark.parametrize(
+    "kind,extra,says",
+    [
+        # a frame stated explicitly is the user's word (a unit mounted upside down): warned, with the fix
+        ("st", ["--frame", "RFU"], ["frame RFU", "a unit mounted upside down?", "the data look like FRD: pass --frame FRD"]),
+        # a vertical x or y axis fits no supported frame, but a unit on its side is a real mounting
+        ("sideways", [], ["accel_x", "steeply tilted", "reorder them so that z is vertical"]),
+    ],
+    ids=["st--frameRFU", "sideways"],
+)
+def test_careless_frame_warned_at_once(static_log, tmp_path, startup, kind, extra, says):
+    import time
+
+    p = static_log if kind == "st" else _careless(static_log, tmp_path, kind)
+    env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
+    t0 = time.monotonic()
+    proc = subprocess.Popen(NB + ["align", str(p), "--latitude", "40", "--json", "--estimator", "coarse", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    first = proc.stderr.readline()
+    took = time.monotonic() - t0
+    out, _ = proc.communicate(timeout=300)
+    assert first.startswith(f"northbench: warning: {p}: "), first
+    for s in says:
+        assert s in first, (s, first)
+    assert took < startup + 2.0
+    assert proc.returncode == 0 and "heading_deg" in json.loads(out)
+
+
+def test_a_steeply_rolled_unit_is_aligned_not_refused(tmp_path):
+    """The generator's own legitimate FRD log, rolled 80°: warned, aligned, and right."""
+    spec = tmp_path / "roll.toml"
+    spec.write_text('motion = "carousel"\nroll_deg = 80.0\nduration_s = 300\ngrade = "tactical"\nheading_deg = 25.0\n')
+    p = tmp_path / "roll.csv"
+    assert nb("simulate", "--spec", str(spec), "--seed", "3", "-q", "-o", str(p)).returncode == 0
+    r = nb("align", str(p), "--latitude", "40", "--grade", "tactical", "--json")
+    assert r.returncode == 0 and "steeply tilted" in r.stderr, r.stderr
+    o = json.loads(r.stdout)
+    err = (o["initial_heading_deg"] - 25.0 + 180.0) % 360.0 - 180.0
+    assert abs(err) <= 5 * o["initial_heading_sigma_deg"], (err, o["initial_heading_sigma_deg"])
 
 
 @pytest.mark.parametrize("kind,flag", [("ms", ["--time-units", "ms"]), ("increments", ["--increments"]), ("days", ["--allow-long"])])

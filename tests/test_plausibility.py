@@ -128,11 +128,20 @@ def test_frame_from_gravity(written, claimed):
 
 
 @pytest.mark.parametrize("axis", [0, 1])
-def test_vertical_x_or_y_refused(axis):
+def test_vertical_x_or_y_warned(axis):
+    """No supported frame has a vertical x or y axis, but a unit on its side is a real mounting: a warning."""
     raw = _static_frd(tilt_deg=5.0)
     raw[:, [axis, 2]] = raw[:, [2, axis]]
-    (msg,) = errors(P.check_frame(raw, (True,) * 3, "FRD", FRAMES))
-    assert f"vertical {'xy'[axis]} axis" in msg and "reorder the columns" in msg
+    out = P.check_frame(raw, (True,) * 3, "FRD", FRAMES)
+    assert not errors(out) and len(out) == 1 and out[0].level == "warning"
+    assert f"accel_{'xy'[axis]}" in out[0].message and "reorder them so that z is vertical" in out[0].message
+
+
+def test_a_stated_frame_contradicted_by_gravity_is_warned_not_refused():
+    raw = -_static_frd()  # z up: an RFU/FLU log, or an FRD unit upside down
+    assert errors(P.check_frame(raw, (True,) * 3, "FRD", FRAMES))
+    out = P.check_frame(raw, (True,) * 3, "FRD", FRAMES, explicit=True)
+    assert not errors(out) and "upside down" in out[0].message
 
 
 def test_tumbling_or_partial_accel_not_judged():
