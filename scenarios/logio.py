@@ -82,7 +82,8 @@ STATIC_SPREAD = 2e-3  # rad/s: median |ω − mean ω| below this counts as near
 EARTH_RATE_AS_DEG_S = OMEGA_IE / DEG  # Earth rate written in deg/s but read as rad/s (≈ 4.18e-3)
 EARTH_RATE_BAND = (0.8, 1.25)
 G_UNITS_BAND = (0.8, 1.25)  # median |f| in this band looks like units of g
-ACCEL_BAND = (7.8, 11.8)  # m/s²: plausible median |f|
+ACCEL_BAND = (7.8, 11.8)  # m/s²: plausible median |f| (of window means)
+MAGNITUDE_WINDOW_S = 0.5  # s: the window over which |f| is averaged before the band is checked
 
 _PANDAS_MAJOR_MINOR = tuple(int(p) for p in pd.__version__.split(".")[:2] if p.isdigit())
 # pandas ≥ 3.1 parses every float with a correctly rounded converter and deprecates float_precision;
@@ -517,7 +518,11 @@ def read_log(
         fmed = float("nan")
         if any(accel_axes):
             ap = np.where(np.asarray(accel_axes), accel, 0.0)
-            fmed = float(np.median(np.linalg.norm(ap, axis=1)))
+            # |mean f| over windows of ~MAGNITUDE_WINDOW_S: vibration averages out, gravity does not
+            dt_med = float(np.median(np.diff(time))) if time.size > 1 else 1.0
+            m = int(max(1, min(ap.shape[0] // 10, round(MAGNITUDE_WINDOW_S / dt_med) if dt_med > 0 else 1)))
+            k = ap.shape[0] // m
+            fmed = float(np.median(np.linalg.norm(ap[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
         accel_ok = not any(accel_axes) or ACCEL_BAND[0] <= fmed <= ACCEL_BAND[1]
         far = (
             f"columns {acc_cols}: accelerometer magnitude {fmed:.4g} m/s² far from g ≈ 9.8 m/s² "

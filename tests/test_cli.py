@@ -347,3 +347,13 @@ def test_version_is_the_distributions():
 
     r = subprocess.run([sys.executable, "-m", "compare.cli", "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == f"northbench {version('northbench')}"
+
+
+def test_a_vibrating_static_log_is_aligned_not_refused(tmp_path):
+    """0.5 g of broadband vibration per axis: |f| per sample is far from g, its 0.5-s means are not."""
+    spec = tmp_path / "vib.toml"
+    spec.write_text('motion = "static"\nvibration_m_s2 = 5.0\nduration_s = 120\ngrade = "fog"\n')
+    p = tmp_path / "vib.csv"
+    assert nb("simulate", "--spec", str(spec), "--seed", "1", "-q", "-o", str(p)).returncode == 0
+    r = nb("align", str(p), "--latitude", "40", "--estimator", "coarse", "--json")
+    assert r.returncode == 0, r.stderr

@@ -507,7 +507,7 @@ def test_increments_mixup_hint(tmp_path, rec):
     # increments read as rates: 100× too small
     q = tmp_path / "b.csv"
     write_log(rec, q, increments=True)
-    refused(q, "accelerometer magnitude 0.098", "pass --increments")
+    refused(q, "accelerometer magnitude 0.09", "pass --increments")  # g over 100 Hz
 
 
 # ------------------------------------------------------------------------------------------ atomic writes
