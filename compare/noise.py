@@ -254,6 +254,16 @@ def to_noise_model(an: NoiseAnalysis, name: str = "measured") -> nf.NoiseModel:
         kw, kb, kc, kk, kt, ks = keys
         vals = {k: [0.0, 0.0, 0.0] for k in keys}
         comments = {k: [] for k in keys}
+
+        def put(key, term, factor, ax, i):
+            """An identified term with its interval; otherwise 0, and the comment says why."""
+            if term.value is not None:
+                vals[key][i] = term.value * factor
+                lo, hi = term.interval
+                comments[key].append(f"{ax}: 95% interval {lo * factor:.3g}..{hi * factor:.3g}")
+            else:
+                comments[key].append(f"{ax}: not identifiable from this log (95% upper bound {(term.upper or 0) * factor:.3g}); 0 written")
+
         for i, fit in enumerate(fits):
             ax = "xyz"[i]
             if fit is None:
@@ -265,13 +275,7 @@ def to_noise_model(an: NoiseAnalysis, name: str = "measured") -> nf.NoiseModel:
             else:
                 vals[kw][i] = (w.upper or 1e-9) * fw
                 comments[kw].append(f"{ax}: not identifiable, its 95% upper bound")
-            b = fit.instability
-            if b.value is not None:
-                vals[kb][i] = b.value * fb
-                lo, hi = b.interval
-                comments[kb].append(f"{ax}: 95% interval {lo * fb:.3g}..{hi * fb:.3g}")
-            else:
-                comments[kb].append(f"{ax}: not identifiable from this log (95% upper bound {(b.upper or 0) * fb:.3g}); 0 written")
+            put(kb, fit.instability, fb, ax, i)
             ct = fit.correlation_time
             if ct.value is not None:
                 vals[kc][i] = ct.value
@@ -281,13 +285,7 @@ def to_noise_model(an: NoiseAnalysis, name: str = "measured") -> nf.NoiseModel:
                 tau_min = float(fit.curve.tau[np.argmin(fit.curve.avar)]) if fit.curve is not None else 3600.0
                 vals[kc][i] = tau_min
                 comments[kc].append(f"{ax}: not identifiable; the tau of the Allan minimum")
-            k = fit.random_walk
-            if k.value is not None:
-                vals[kk][i] = k.value * fk
-                lo, hi = k.interval
-                comments[kk].append(f"{ax}: 95% interval {lo * fk:.3g}..{hi * fk:.3g}")
-            else:
-                comments[kk].append(f"{ax}: not identifiable from this log (95% upper bound {(k.upper or 0) * fk:.3g}); 0 written")
+            put(kk, fit.random_walk, fk, ax, i)
         d = nf._DEFAULTS[name_t]
         vals[kt] = [d[kt]] * 3
         comments[kt].append("not measurable from one static log: the default prior; put the datasheet's turn-on bias here")
