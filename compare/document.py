@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .report_spec import ReportError, ReportSpec
-from .store import read_committed
+from .store import TIMING_COLUMNS, read_committed
 from .version import suite_version
 
 # ---------------------------------------------------------------------------------------------------
@@ -161,7 +161,6 @@ def _versions(frames) -> str:
 
 
 RUNS_DIR = "runs"
-TIMING = ("wall_time_s", "real_time_factor")
 
 
 def _relative(path) -> str:
@@ -291,7 +290,7 @@ def compare_rows(committed: pd.DataFrame, now: pd.DataFrame, campaign: str) -> l
     out += [f"{campaign} {k} (not recomputed)" for k, _ in missing[:3]]
     common = a.index.intersection(b.index)
     for c in a.columns:
-        if c in TIMING or c not in b.columns:
+        if c in TIMING_COLUMNS or c not in b.columns:
             continue
         x, y = a.loc[common, c], b.loc[common, c]
         same = (x == y) | (x.isna() & y.isna())

@@ -182,6 +182,7 @@ class ResultsStore:
         self.root = Path(root if root is not None else DEFAULT_RESULTS)
         self.campaign = campaign
         self.dir = self.root / campaign
+        self.retired: list[str] = []  # files the last scan retired (renamed to *.stale)
 
     def path(self, key: str) -> Path:
         return self.dir / f"{key}{SUFFIX}"
@@ -225,6 +226,7 @@ class ResultsStore:
         ``*.parquet`` files are exactly the campaign's current runs; a wanted key whose file was
         retired earlier is renamed back instead of recomputed.
         """
+        self.retired = []
         if not self.dir.is_dir():
             return set()
         wanted = None if keys is None else set(keys)
@@ -248,6 +250,7 @@ class ResultsStore:
                 if retire:
                     try:
                         os.replace(entry.path, entry.path + STALE)
+                        self.retired.append(entry.path + STALE)
                     except OSError:
                         pass
                 continue
@@ -291,8 +294,11 @@ class ResultsStore:
         return both["key"].nunique(), len(files)
 
     def retired_run_ids(self, run_ids, keys_now=None) -> set[str]:
-        """The run identities among ``run_ids`` held by retired (``*.stale``) files: rows of those runs
-        made by other code (or an earlier configuration), which the campaign now recomputes."""
+        """The run identities among ``run_ids`` held by the files the last ``scan`` retired, and by
+        compacted rows whose key is not among ``keys_now``: rows of those runs made by other code (or
+        an earlier configuration), which the campaign now recomputes. Only what the last scan retired
+        is read (files retired by an earlier, interrupted run are recomputed but not counted): the
+        cost follows what changed, not the store's history."""
         if not self.dir.is_dir():
             return set()
         wanted, found = set(run_ids), set()
@@ -303,11 +309,9 @@ class ResultsStore:
                 found.update(x for x in t.loc[~t["key"].isin(set(keys_now)), "run_id"].unique() if x in wanted)
             except Exception:
                 pass
-        for entry in os.scandir(self.dir):
-            if not entry.name.endswith(SUFFIX + STALE):
-                continue
+        for path in self.retired:
             try:
-                col = pq.read_table(entry.path, columns=["run_id"]).column("run_id")
+                col = pq.read_table(path, columns=["run_id"]).column("run_id")
                 found.update(x for x in col.unique().to_pylist() if x in wanted)
             except Exception:  # a file of an older schema (no run_id) or unreadable: not counted
                 continue

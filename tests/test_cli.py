@@ -246,12 +246,18 @@ def test_careless_frame_warned_at_once(static_log, tmp_path, startup, kind, extr
     assert proc.returncode == 0 and "heading_deg" in json.loads(out)
 
 
+def _simulate_spec(tmp_path, name: str, spec_text: str, seed: int):
+    """A log simulated from a scenario spec written as TOML text: its path."""
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(spec_text)
+    p = tmp_path / f"{name}.csv"
+    assert nb("simulate", "--spec", str(spec), "--seed", str(seed), "-q", "-o", str(p)).returncode == 0
+    return p
+
+
 def test_a_steeply_rolled_unit_is_aligned_not_refused(tmp_path):
     """The generator's own legitimate FRD log, rolled 80°: warned, aligned, and right."""
-    spec = tmp_path / "roll.toml"
-    spec.write_text('motion = "carousel"\nroll_deg = 80.0\nduration_s = 300\ngrade = "tactical"\nheading_deg = 25.0\n')
-    p = tmp_path / "roll.csv"
-    assert nb("simulate", "--spec", str(spec), "--seed", "3", "-q", "-o", str(p)).returncode == 0
+    p = _simulate_spec(tmp_path, "roll", 'motion = "carousel"\nroll_deg = 80.0\nduration_s = 300\ngrade = "tactical"\nheading_deg = 25.0\n', seed=3)
     r = nb("align", str(p), "--latitude", "40", "--grade", "tactical", "--json")
     assert r.returncode == 0 and "steeply tilted" in r.stderr, r.stderr
     o = json.loads(r.stdout)
@@ -351,9 +357,6 @@ def test_version_is_the_distributions():
 
 def test_a_vibrating_static_log_is_aligned_not_refused(tmp_path):
     """0.5 g of broadband vibration per axis: |f| per sample is far from g, its 0.5-s means are not."""
-    spec = tmp_path / "vib.toml"
-    spec.write_text('motion = "static"\nvibration_m_s2 = 5.0\nduration_s = 120\ngrade = "fog"\n')
-    p = tmp_path / "vib.csv"
-    assert nb("simulate", "--spec", str(spec), "--seed", "1", "-q", "-o", str(p)).returncode == 0
+    p = _simulate_spec(tmp_path, "vib", 'motion = "static"\nvibration_m_s2 = 5.0\nduration_s = 120\ngrade = "fog"\n', seed=1)
     r = nb("align", str(p), "--latitude", "40", "--estimator", "coarse", "--json")
     assert r.returncode == 0, r.stderr
