@@ -158,7 +158,7 @@ def _rows(unit, task, times, res, ctx, aid, error: str, cls=None) -> dict:
         cols["crlb_heading_deg"] = np.asarray(ctx["bounds"]["gyro"][1], dtype=float)
         cols["crlb_initial_heading_deg"] = np.asarray(c0, dtype=float)
         cols["crlb_initial_heading_aided_deg"] = c0 if a is None else aided_bound(c0, a.draw_sigma_deg)
-        known = ctx["bounds"].get("known")
+        known = ctx["bounds"].get("known") if kind.startswith("known-rotation") else None  # a row is a function of its task alone
         cols["crlb_initial_heading_known_rotation_deg"] = np.asarray(known[0], dtype=float) if known else nan
         cols["bound_initial_deg"] = j0
         cols["bound_heading_deg"] = j1

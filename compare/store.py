@@ -55,7 +55,7 @@ crlb_initial_heading_deg         float64   bound on the initial heading given th
 crlb_initial_heading_aided_deg   float64   the same with the aid's draw as a Gaussian prior: (1/crlb² + 1/σ_draw²)^−½;
                                            = crlb without aiding. An aided estimator can beat the unaided bound.
 crlb_initial_heading_known_rotation_deg    the bound when the relative rotation is known (a platform known not
-                                 float64   to turn): computed when an estimator of the unit assumes "static"
+                                 float64   to turn): for an estimator that assumes "static", else NaN
 bound_initial_deg                float64   the bound this run is judged against (its aid, its assumptions)
 bound_heading_deg                float64   the same for the heading at t_s
 bound_kind                       string    unaided, aided, known-rotation or known-rotation+aided

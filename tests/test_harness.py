@@ -351,3 +351,18 @@ def test_compaction_keeps_rows_resumability_and_staleness(tmp_path):
     assert len(run_campaign(fewer, executor="serial", results=tmp_path / "r")["key"].unique()) == len(fewer.keys())
     r = cli("store", "compact", "--results", str(tmp_path / "r"))
     assert r.returncode == 0 and "compacted.pq" in r.stdout
+
+
+def test_a_row_does_not_depend_on_the_other_tasks_of_its_unit(tmp_path):
+    """A resumed unit computes only its missing tasks: each task's rows must equal those of the full unit."""
+    camp = Campaign.from_toml(write(tmp_path, TINY.format(runs=1)))
+    full = next(camp.units())
+    rows = {k: c for k, c, _ in execute_unit(full)}
+    for t in full.tasks:
+        alone = next(camp.units())
+        alone.tasks = [t]
+        (k, c, _), = execute_unit(alone)
+        for col, v in c.items():
+            if col in ("wall_time_s", "real_time_factor"):
+                continue
+            assert np.array_equal(np.asarray(v), np.asarray(rows[k][col])) or pd.Series(v).equals(pd.Series(rows[k][col])), (t.estimator.label, col)
