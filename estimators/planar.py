@@ -53,7 +53,9 @@ class PlanarProblem:
         rh = (b.Z[:K] - pred) / (self.Nx * np.sqrt(dt))
         return np.concatenate([ry, rh, [bx / self.sbx, bz / self.sbz]])
 
-    def jacobian(self, x, K):
+    def _jacobian_terms(self, x, K):
+        """The Jacobian's non-zeros: (wy, wh, dpred, dt) with ∂r_yaw,k/∂(ψ_k, ψ_k+1, b_z) = (−wy, wy, wy·dt)
+        and ∂r_h,k/∂(ψ_k, b_x) = (−wh·dpred, −wh·dt)."""
         b = self.bins
         psi = x[: K + 1]
         dt = b.dt[:K]
@@ -64,12 +66,90 @@ class PlanarProblem:
             dpred = self.Om_h * (-s * b.C[:K] - c * b.S[:K])
         else:
             dpred = -self.Om_h * s * dt
+        return wy, wh, dpred, dt
+
+    def jacobian(self, x, K):
+        """The sparse Jacobian of ``residuals`` (the reference the normal equations are tested against)."""
+        wy, wh, dpred, dt = self._jacobian_terms(x, K)
         k = np.arange(K)
         nx = K + 3
         rows = np.concatenate([k, k, k, K + k, K + k, [2 * K, 2 * K + 1]])
         cols = np.concatenate([k + 1, k, np.full(K, K + 2), k, np.full(K, K + 1), [K + 1, K + 2]])
         vals = np.concatenate([wy, -wy, wy * dt, -wh * dpred, -wh * dt, [1.0 / self.sbx, 1.0 / self.sbz]])
         return sp.csr_matrix((vals, (rows, cols)), shape=(2 * K + 2, nx))
+
+    def normal_equations(self, x, r, K):
+        """Gauss–Newton H = JᵀJ (CSC, one fixed pattern per K) and g = Jᵀr, written from the
+        Jacobian's structure: the yaw chain makes H tridiagonal in ψ, bordered by the two bias columns.
+        Equal to ``jacobian``'s JᵀJ and Jᵀr to rounding, without building J."""
+        wy, wh, dpred, dt = self._jacobian_terms(x, K)
+        ry, rh = r[:K], r[K : 2 * K]
+        a = wy * wy  # yaw chain weights
+        hh = (wh * dpred) ** 2
+        # ψ block: tridiagonal
+        diag = np.zeros(K + 1)
+        diag[:K] += a + hh
+        diag[1:] += a
+        off = -a  # H[ψ_k, ψ_k+1]
+        # borders: H[ψ_j, b_x], H[ψ_j, b_z]
+        hx = np.zeros(K + 1)
+        hx[:K] = wh * wh * dpred * dt
+        hz = np.zeros(K + 1)
+        hz[:K] -= a * dt
+        hz[1:] += a * dt
+        hxx = float(np.sum((wh * dt) ** 2)) + 1.0 / self.sbx**2
+        hzz = float(np.sum((wy * dt) ** 2)) + 1.0 / self.sbz**2
+        g = np.zeros(K + 3)
+        g[:K] -= wy * ry + wh * dpred * rh
+        g[1 : K + 1] += wy * ry
+        g[K + 1] = float(-np.sum(wh * dt * rh)) + r[2 * K] / self.sbx
+        g[K + 2] = float(np.sum(wy * dt * ry)) + r[2 * K + 1] / self.sbz
+        indptr, indices, slots = self._pattern(K)
+        data = np.empty(indices.size)
+        sub, dia, sup, bx_, bz_, xcol, zcol = slots
+        data[sub] = off  # H[ψ_j-1, ψ_j] in column j
+        data[dia] = diag
+        data[sup] = off  # H[ψ_j+1, ψ_j]
+        data[bx_] = hx[:K]
+        data[bz_] = hz
+        data[xcol[:-1]] = hx[:K]
+        data[xcol[-1]] = hxx
+        data[zcol[:-1]] = hz
+        data[zcol[-1]] = hzz
+        H = sp.csc_matrix((data, indices, indptr), shape=(K + 3, K + 3))
+        return H, g, diag, hxx, hzz
+
+    def _diagonal_slots(self, K):
+        """Positions of H's diagonal in the CSC data of ``_pattern(K)``."""
+        _, _, (sub, dia, sup, bx_, bz_, xcol, zcol) = self._pattern(K)
+        return np.concatenate([dia, xcol[-1:], zcol[-1:]])
+
+    def _pattern(self, K):
+        """CSC pattern of H for K bins: (indptr, indices, slots of each kind of entry in the data)."""
+        cache = self.__dict__.setdefault("_patterns", {})
+        if K in cache:
+            return cache[K]
+        rows, cols = [], []
+        j = np.arange(K + 1)
+        kinds = {
+            "sub": (j[1:] - 1, j[1:]),
+            "dia": (j, j),
+            "sup": (j[:-1] + 1, j[:-1]),
+            "bx": (np.full(K, K + 1), j[:-1]),
+            "bz": (np.full(K + 1, K + 2), j),
+            "xcol": (np.concatenate([j[:-1], [K + 1]]), np.full(K + 1, K + 1)),
+            "zcol": (np.concatenate([j, [K + 2]]), np.full(K + 2, K + 2)),
+        }
+        sizes = [v[0].size for v in kinds.values()]
+        rows = np.concatenate([v[0] for v in kinds.values()])
+        cols = np.concatenate([v[1] for v in kinds.values()])
+        order = np.lexsort((rows, cols))  # column-major, rows ascending
+        where = np.empty_like(order)
+        where[order] = np.arange(order.size)
+        slots = np.split(where, np.cumsum(sizes)[:-1])
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=K + 3))])
+        cache[K] = out = (indptr, rows[order].astype(np.int32), tuple(slots))
+        return out
 
     def initial(self, psi0, K, bx=0.0, bz=0.0):
         b = self.bins
@@ -88,13 +168,14 @@ class PlanarProblem:
         cost = 0.5 * float(r @ r)
         lam = 1e-6
         for _ in range(max_iterations):
-            J = self.jacobian(x, K)
-            H = (J.T @ J).tocsc()
-            g = J.T @ r
-            D = sp.diags(np.maximum(H.diagonal(), 1e-300))
+            H, g, _, _, _ = self.normal_equations(x, r, K)
+            diag_slots = self._diagonal_slots(K)
+            D = np.maximum(H.data[diag_slots], 1e-300)
             while True:
+                Hd = H.copy()
+                Hd.data[diag_slots] += lam * D
                 try:
-                    dx = splu((H + lam * D).tocsc()).solve(-g)
+                    dx = splu(Hd).solve(-g)
                 except RuntimeError:  # singular: damp harder
                     dx = None
                 if dx is not None and np.all(np.isfinite(dx)):
@@ -115,8 +196,7 @@ class PlanarProblem:
 
     def covariance_terms(self, x, K):
         """(σ ψ_0, σ ψ_K, σ b_x, σ b_z) from the Gauss–Newton information JᵀJ at x."""
-        J = self.jacobian(x, K)
-        H = (J.T @ J).tocsc()
+        H = self.normal_equations(x, self.residuals(x, K), K)[0]
         nx = K + 3
         E = np.zeros((nx, 4))
         E[0, 0] = E[K, 1] = E[K + 1, 2] = E[K + 2, 3] = 1.0
