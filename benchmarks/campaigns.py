@@ -31,8 +31,8 @@ def campaign(runs: int, estimator: str = "isam2", duration: float = 600.0) -> di
 def throughput(runs: int, rounds: int = 2):
     """Best wall time (s) per executor over ``rounds`` rounds, the executors' order rotated each round:
     on a shared machine the load drifts by tens of percent over minutes."""
-    from compare.campaign import Campaign
-    from compare.runner import run_campaign
+    from northbench.compare.campaign import Campaign
+    from northbench.compare.runner import run_campaign
 
     order = ["serial", "processes", "dask"]
     out = {}
@@ -49,8 +49,8 @@ PEAK = """
 import json, resource, sys, tempfile
 sys.path.insert(0, {root!r})
 from benchmarks.campaigns import campaign
-from compare.campaign import Campaign
-from compare.runner import run_campaign
+from northbench.compare.campaign import Campaign
+from northbench.compare.runner import run_campaign
 with tempfile.TemporaryDirectory() as d:
     run_campaign(Campaign.from_mapping(campaign({runs}, "coarse", 20.0)), executor="serial", results=d)
 print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))

@@ -33,9 +33,9 @@ def _value(v: str):
 
 
 def main(argv=None):
-    from estimators import registry
-    from scenarios import ScenarioSpec, generate
-    from scenarios.crlb import heading_bound
+    from northbench.estimators import registry
+    from northbench.scenarios import ScenarioSpec, generate
+    from northbench.scenarios.crlb import heading_bound
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--estimator", default="lm")

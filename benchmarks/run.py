@@ -31,7 +31,7 @@ def best_of(fn, repeat=5):
 
 
 def record_10min(motion="carousel", grade="tactical", **kw):
-    from scenarios import ScenarioSpec, generate
+    from northbench.scenarios import ScenarioSpec, generate
 
     spec = ScenarioSpec(motion=motion, grade=grade, duration_s=600.0, rate_hz=100.0, heading_deg=30.0, **kw)
     return spec, generate(spec, 1)
@@ -40,7 +40,7 @@ def record_10min(motion="carousel", grade="tactical", **kw):
 def bench_preintegration(rows, quick):
     import gtsam
 
-    from estimators.preintegration import preintegrate
+    from northbench.estimators.preintegration import preintegrate
 
     spec, (rec, tr) = record_10min(motion="random-yaw", tilt_deg=2.0)
     N = np.asarray(tr.sensor.gyro.noise_density)
@@ -74,7 +74,7 @@ def bench_preintegration(rows, quick):
 
 
 def bench_generation(rows, quick):
-    from scenarios import ScenarioSpec, generate
+    from northbench.scenarios import ScenarioSpec, generate
 
     spec = ScenarioSpec(
         motion="random-yaw", tilt_deg=2.0, grade="tactical", duration_s=600.0, rate_hz=100.0,
@@ -85,7 +85,7 @@ def bench_generation(rows, quick):
 
 
 def bench_estimators(rows, quick):
-    from estimators import registry
+    from northbench.estimators import registry
 
     spec, (rec, tr) = record_10min()
     ev = np.linspace(30.0, 600.0, 20)
@@ -105,7 +105,7 @@ def bench_estimators(rows, quick):
 
 
 def main(argv=None):
-    from compare import allocator
+    from northbench.compare import allocator
 
     allocator.tune()  # as the CLI and every campaign worker do (compare/allocator.py)
     ap = argparse.ArgumentParser(description=__doc__)

@@ -2,7 +2,7 @@
 
     python benchmarks/startup.py [--against DIR] [--repeat 5] [--log LOG.csv]
 
-Each command is timed as a fresh interpreter (``python -m compare.cli ...``), best of ``--repeat``. With
+Each command is timed as a fresh interpreter (``python -m northbench ...``), best of ``--repeat``. With
 ``--against DIR`` (another checkout, e.g. a worktree of an earlier commit) the two trees are timed
 alternately and the ratio is printed, so the machine's load drifts out of the comparison. ``--log``
 aligns that log with coarse (default: a 10-min 100-Hz static log simulated into a temporary folder).
@@ -23,8 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _time(tree: Path, args: list[str]) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    module = "northbench" if (tree / "northbench" / "__main__.py").is_file() else "compare.cli"  # trees before 0.2.0
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    subprocess.run([sys.executable, "-m", module, *args], cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
     return time.perf_counter() - t0
 
 
@@ -38,7 +39,7 @@ def main(argv=None) -> int:
         log = a.log
         if log is None:
             log = Path(tmp) / "static.csv"
-            subprocess.run([sys.executable, "-m", "compare.cli", "simulate", "--motion", "static", "--grade", "navigation", "--duration", "600", "--seed", "1", "-o", str(log), "-q"], cwd=ROOT, check=True)
+            subprocess.run([sys.executable, "-m", "northbench", "simulate", "--motion", "static", "--grade", "navigation", "--duration", "600", "--seed", "1", "-o", str(log), "-q"], cwd=ROOT, check=True)
         cmds = {
             "--help": ["--help"],
             "list estimators": ["list", "estimators"],

@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from compare.report import load_spec
-from compare.store import ResultsStore
+from northbench.compare.report import load_spec
+from northbench.compare.store import ResultsStore
 
 
 def main(argv=None) -> int:

@@ -15,7 +15,7 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import nnls
 
-from scenarios import noisefile as nf
+from northbench.scenarios import noisefile as nf
 
 LEVEL = 0.95  # interval confidence level
 MIN_OCTAVES = 4  # fewer usable octaves: too short for any fit

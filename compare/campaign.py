@@ -68,7 +68,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scenarios import ScenarioSpec, SpecError
+from northbench.scenarios import ScenarioSpec, SpecError
 
 from .aiding import DISTRIBUTIONS, Aid
 from .keys import KEY_HEX, canonical_json, content_hash, run_seed, scenario_hash64  # noqa: F401 (re-exported)
@@ -408,7 +408,7 @@ def _file_sha256(path) -> str:
 
 
 def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
-    from estimators import registry
+    from northbench.estimators import registry
 
     if not isinstance(e, dict):
         raise CampaignError(f"{where}: {path}: expected a table with a name, got {_fmt(e)}")
@@ -519,11 +519,12 @@ def resolve_path(campaign) -> Path:
         return p
     s = str(campaign)
     if "/" not in s and "\\" not in s and not p.suffix:
-        candidates = [Path.cwd() / "reports" / f"{s}.toml", Path(__file__).resolve().parent.parent / "reports" / f"{s}.toml"]
-        for c in candidates:
-            if c.is_file():
-                return c
-        raise CampaignError(f"{s}: no such campaign (looked for reports/{s}.toml)")
+        from .specs import find, looked_in
+
+        found = find(s)
+        if found is not None:
+            return found.path
+        raise CampaignError(f"{s}: no such campaign (looked for {looked_in(s)}; `northbench list campaigns` lists them)")
     if p.is_dir():
         raise CampaignError(f"{p}: is a directory, expected a campaign TOML file")
     raise CampaignError(f"{p}: campaign file not found")

@@ -59,9 +59,9 @@ def _float_in(lo, hi, what):
 
 # ---------------------------------------------------------------------------------------------------
 def cmd_simulate(a) -> int:
-    from scenarios import ScenarioSpec, generate
-    from scenarios.logio import write_log
-    from scenarios.spec import SpecError
+    from northbench.scenarios import ScenarioSpec, generate
+    from northbench.scenarios.logio import write_log
+    from northbench.scenarios.spec import SpecError
 
     from .truthfile import truth_document, truth_path, write_truth
 
@@ -128,8 +128,8 @@ def _read_toml(path) -> dict:
 
 # ---------------------------------------------------------------------------------------------------
 def _align_sensor(a, record):
-    from scenarios import units as u
-    from scenarios.sensors import SensorModel, TriadErrors, sensor_model, sensor_model_from_record
+    from northbench.scenarios import units as u
+    from northbench.scenarios.sensors import SensorModel, TriadErrors, sensor_model, sensor_model_from_record
 
     if getattr(a, "noise", None):
         if a.grade:
@@ -168,12 +168,12 @@ def _align_sensor(a, record):
 
 
 def cmd_align(a) -> int:
-    from estimators import registry
-    from estimators.base import UnsupportedInput
-    from scenarios import units as u
-    from estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
-    from scenarios import plausibility
-    from scenarios.logio import read_log
+    from northbench.estimators import registry
+    from northbench.estimators.base import UnsupportedInput
+    from northbench.scenarios import units as u
+    from northbench.estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
+    from northbench.scenarios import plausibility
+    from northbench.scenarios.logio import read_log
 
     if abs(a.latitude) > MAX_LATITUDE_DEG:
         raise CLIError(f"align: --latitude {a.latitude:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg")
@@ -258,7 +258,7 @@ def _zeroth_order_term(a, est, record, bin_s: float, sigma_deg: float) -> float:
     """The zeroth-order integration term (deg, closed form) of a zeroth-order run; refused where it dominates."""
     if est.get_params().get("compensation") != "zeroth" or not bin_s:
         return 0.0
-    from estimators.preintegration import zeroth_order_heading_error
+    from northbench.estimators.preintegration import zeroth_order_heading_error
 
     err, rate = (float(np.degrees(x)) for x in zeroth_order_heading_error(record, bin_s, np.radians(a.latitude)))
     if np.isfinite(sigma_deg) and err > sigma_deg:
@@ -277,7 +277,7 @@ def _warn(msg: str) -> None:
 
 def _noise_model_doc(a, sensor) -> dict:
     """Which noise model align used and where it came from (edge units, scenarios/noisefile.py schema)."""
-    from scenarios.noisefile import from_sensor_model
+    from northbench.scenarios.noisefile import from_sensor_model
 
     if getattr(a, "noise", None):
         origin = f"noise file {a.noise}"
@@ -301,7 +301,7 @@ def _finite_or_none(x):
 def cmd_list(a) -> int:
     what = a.what
     if what in ("estimators", "all"):
-        from estimators import registry
+        from northbench.estimators import registry
 
         print("estimators:")
         rows = []
@@ -315,11 +315,11 @@ def cmd_list(a) -> int:
         for r in rows:
             print(f"  {r[0]:<{w}}  {r[1]:<6} {r[2]:<15} {r[3]}")
     if what in ("grades", "all"):
-        from scenarios.sensors import GRADE_SOURCES, grade_names
+        from northbench.scenarios.sensors import GRADE_SOURCES, grade_names
 
         print("grades:")
-        from scenarios.noisefile import from_sensor_model
-        from scenarios.sensors import sensor_model
+        from northbench.scenarios.noisefile import from_sensor_model
+        from northbench.scenarios.sensors import sensor_model
 
         def _fig(v):
             return "[" + ", ".join(f"{x:.4g}" for x in v) + "]" if len(set(v)) > 1 else f"{v[0]:.4g}"
@@ -331,19 +331,31 @@ def cmd_list(a) -> int:
                   ("arw_deg_rt_h", "bias_instability_deg_h", "rrw_deg_h_rt_h", "turn_on_bias_deg_h"))
                   + "; " + ", ".join(f"accel.{k} = {_fig(nm.accel[k])}" for k in ("vrw_m_s_rt_h", "turn_on_bias_ug")))
     if what in ("scenarios", "motions", "all"):
-        from scenarios import MOTIONS
+        from northbench.scenarios import MOTIONS
 
         print("scenario families (motions): " + ", ".join(MOTIONS))
     if what in ("campaigns", "reports", "all"):
-        from .report import spec_kinds
+        from .specs import all_specs
 
-        root = Path(__file__).resolve().parent.parent / "reports"
-        kinds = spec_kinds(root) if root.is_dir() else {}
+        specs = all_specs()
         for kind, cmd in (("report", "northbench report NAME"), ("campaign", "northbench run NAME")):
             if what in (kind + "s", "all"):
-                names = [n for n, k in kinds.items() if k == kind]
-                print(f"{kind}s (reports/*.toml, {cmd}): " + ", ".join(names) if names else f"{kind}s: none found")
+                found = [s for s in specs.values() if s.kind == kind]
+                if not found:
+                    print(f"{kind}s: none found")
+                    continue
+                print(f"{kind}s ({cmd}):")
+                for s in found:
+                    print(f"  {s.name:<12} {s.origin:<9} {_shown(s.path)}")
     return 0
+
+
+def _shown(p: Path) -> str:
+    """A path relative to the current directory when it is below it."""
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
 
 
 def cmd_run(a) -> int:

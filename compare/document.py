@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .report_spec import ReportError, ReportSpec
-from .store import TIMING_COLUMNS, read_committed
+from .store import NOT_REPRODUCED, read_committed
 from .version import suite_version
 
 # ---------------------------------------------------------------------------------------------------
@@ -280,7 +280,7 @@ def pct(x) -> str:
 
 
 def compare_rows(committed: pd.DataFrame, now: pd.DataFrame, campaign: str) -> list[str]:
-    """Committed rows that ``now`` does not reproduce exactly (timing columns aside): "campaign key column"."""
+    """Committed rows that ``now`` does not reproduce exactly (timing and provenance columns aside): "campaign key column"."""
     if not len(committed):
         return []
     a = committed.set_index(["key", "t_s"]).sort_index()
@@ -290,7 +290,7 @@ def compare_rows(committed: pd.DataFrame, now: pd.DataFrame, campaign: str) -> l
     out += [f"{campaign} {k} (not recomputed)" for k, _ in missing[:3]]
     common = a.index.intersection(b.index)
     for c in a.columns:
-        if c in TIMING_COLUMNS or c not in b.columns:
+        if c in NOT_REPRODUCED or c not in b.columns:
             continue
         x, y = a.loc[common, c], b.loc[common, c]
         same = (x == y) | (x.isna() & y.isna())

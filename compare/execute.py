@@ -28,10 +28,10 @@ RAD_S_TO_DEG_H = 180.0 / np.pi * 3600.0
 def execute_unit(unit) -> list[tuple[str, dict, list[str]]]:
     """Generate the unit's scenario once, run every task on it. → [(key, columns, grid_keys)]."""
     allocator.tune()
-    from estimators import registry
-    from estimators.deadline import run_deadline, expected_seconds
-    from scenarios import ScenarioSpec, generate
-    from scenarios.crlb import bound_model, heading_bound
+    from northbench.estimators import registry
+    from northbench.estimators.deadline import run_deadline, expected_seconds
+    from northbench.scenarios import ScenarioSpec, generate
+    from northbench.scenarios.crlb import bound_model, heading_bound
 
     from .keys import run_seed
 

@@ -12,7 +12,8 @@ it:
 
 A module's fingerprint is the SHA-256 of its abstract syntax tree with docstrings removed: editing a
 constant or a line of code changes it, editing a comment, a docstring or the layout does not (rows made
-by provably unchanged code are kept). Imports are followed statically through the whole module
+by provably unchanged code are kept). Modules are named without the ``northbench.`` prefix, in the
+hash and in the imports it follows: the same code under another package name is the same code. Imports are followed statically through the whole module
 (function-level imports included), restricted to the packages named above; ``NEUTRAL`` modules are
 left out.
 """
@@ -26,13 +27,37 @@ import importlib.util
 import inspect
 
 KEY_HEX = 16
-PROJECT_PACKAGES = ("scenarios", "estimators", "compare")
+PREFIX = "northbench."  # the suite's import namespace
+PROJECT_PACKAGES = ("scenarios", "estimators", "compare")  # named without PREFIX
 SCENARIO_ROOTS = ("scenarios.generator", "scenarios.crlb")
 ROW_ROOTS = ("compare.execute",)
 # modules that cannot change a row's numbers: the allocator's thresholds, the run deadline (a run over
 # it is recorded as an error either way), and the reading, checking and writing of IMU log files (a
 # campaign's records come from the generator, never from a log)
 NEUTRAL = frozenset({"compare.allocator", "estimators.deadline", "scenarios.logio", "scenarios.plausibility"})
+
+
+def logical(modname: str) -> str:
+    """A module's name without the suite's namespace prefix: 'northbench.scenarios.earth' → 'scenarios.earth'."""
+    return modname[len(PREFIX) :] if modname.startswith(PREFIX) and modname[len(PREFIX) :].split(".")[0] in PROJECT_PACKAGES else modname
+
+
+def real(modname: str) -> str:
+    """The importable name of a module named by ``logical``."""
+    return PREFIX + modname if modname.split(".")[0] in PROJECT_PACKAGES else modname
+
+
+def _unprefix(tree: ast.AST) -> ast.AST:
+    """Names of the suite's modules without PREFIX, in imports and in string references ('module:Class')."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            node.module = logical(node.module)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                a.name = logical(a.name)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and ":" in node.value and node.value.startswith(PREFIX):
+            node.value = logical(node.value)  # an entry-point style reference 'northbench.estimators.lm:Class'
+    return tree
 
 
 def _strip_docstrings(tree: ast.AST) -> ast.AST:
@@ -46,16 +71,17 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
 
 @functools.lru_cache(maxsize=None)
 def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
-    """(AST hash, imported module names) of a module's source; None when it has no Python source."""
+    """(AST hash, imported module names) of a module's source (``modname`` and the imports as
+    ``logical`` names); None when it has no Python source."""
     try:
-        spec = importlib.util.find_spec(modname)
+        spec = importlib.util.find_spec(real(modname))
     except (ImportError, ValueError):
         return None
     if spec is None or not spec.origin or not spec.origin.endswith(".py"):
         return None
     with open(spec.origin, "rb") as f:
         src = f.read()
-    tree = ast.parse(src, filename=spec.origin)
+    tree = _unprefix(ast.parse(src, filename=spec.origin))
     imports: list[str] = []
     pkg = modname if spec.submodule_search_locations else modname.rpartition(".")[0]
     for node in ast.walk(tree):
@@ -80,7 +106,7 @@ def _defining_modules(mod: str, names) -> list[str]:
     if mod.split(".")[0] not in PROJECT_PACKAGES:
         return []
     try:
-        pkg = importlib.import_module(mod)
+        pkg = importlib.import_module(real(mod))
     except Exception:
         return []
     out = []
@@ -91,7 +117,7 @@ def _defining_modules(mod: str, names) -> list[str]:
             continue
         m = obj.__name__ if inspect.ismodule(obj) else getattr(obj, "__module__", None)
         if isinstance(m, str):
-            out.append(m)
+            out.append(logical(m))
     return out
 
 
@@ -134,7 +160,7 @@ def rows_fingerprint() -> str:
 
 @functools.lru_cache(maxsize=None)
 def estimator_fingerprint(cls: type) -> str:
-    mod = inspect.getmodule(cls).__name__
+    mod = logical(inspect.getmodule(cls).__name__)
     top = mod.split(".")[0]
     return fingerprint((mod,), tuple(dict.fromkeys((top, "estimators", "scenarios"))))
 

@@ -44,9 +44,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenarios import noisefile as nf
-from scenarios import units as u
-from scenarios.record import ImuRecord
+from northbench.scenarios import noisefile as nf
+from northbench.scenarios import units as u
+from northbench.scenarios.record import ImuRecord
 
 from .allan import FIRST_TAU_SAMPLES, LEVEL, MIN_OCTAVES, AllanCurve, AxisFit, Term, allan_curve, fit_axis  # noqa: F401 (re-exported)
 
@@ -92,7 +92,7 @@ def check_static(record: ImuRecord, source: str = "log") -> None:
         return  # too short for a check; the fit refuses it anyway
     t0 = record.time[0]
     tw = _windows(record.time[:, None], w)[:, 0] - t0
-    from scenarios.sensors import white_noise_from_samples
+    from northbench.scenarios.sensors import white_noise_from_samples
 
     for name, x, axes, thr, unit, conv in (
         ("gyro", record.gyro, record.gyro_axes, STATIC_GYRO_RAD_S, "deg/s", np.degrees),
@@ -136,7 +136,7 @@ def tilt_drift(record: ImuRecord) -> tuple[float, float] | None:
     a0, a1 = record.accel[:k].mean(axis=0), record.accel[-k:].mean(axis=0)
     c = np.clip(np.dot(a0, a1) / (np.linalg.norm(a0) * np.linalg.norm(a1)), -1.0, 1.0)
     ang = float(np.degrees(np.arccos(c)))
-    from scenarios.sensors import white_noise_from_samples
+    from northbench.scenarios.sensors import white_noise_from_samples
 
     vrw = white_noise_from_samples(record.accel, record.dt)
     g = float(np.linalg.norm(a0))
@@ -345,7 +345,7 @@ def plot(an: NoiseAnalysis, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.logio import atomic_write_bytes
 
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
     colors = {"x": "C0", "y": "C1", "z": "C2"}

@@ -18,7 +18,7 @@ def _cli_error(msg: str):
 
 def load_noise(path):
     """The NoiseModel of a noise file, or a one-line CLIError naming the file and key."""
-    from scenarios import noisefile as nf
+    from northbench.scenarios import noisefile as nf
 
     try:
         return nf.load(path)
@@ -27,8 +27,8 @@ def load_noise(path):
 
 
 def cmd_noise(a) -> int:
-    from scenarios import noisefile as nf
-    from scenarios.logio import atomic_write_text, read_log
+    from northbench.scenarios import noisefile as nf
+    from northbench.scenarios.logio import atomic_write_text, read_log
 
     from . import noise as nz
 
@@ -63,7 +63,7 @@ def cmd_noise(a) -> int:
 
 
 def sensor_for_plan(a):
-    from scenarios.sensors import sensor_model
+    from northbench.scenarios.sensors import sensor_model
 
     if bool(a.grade) == bool(a.noise):
         raise _cli_error("plan: give --grade NAME or --noise FILE (one of them)")

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
-from scenarios.sensors import SensorModel
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
+from northbench.scenarios.sensors import SensorModel
 
 DEFAULT_MOTIONS = ("static", "carousel", "maytag", "maytag:4", "random-yaw", "random-yaw:2")
 PLAN_RATE_HZ = 10.0  # sample rate of the synthetic truths (the bound integrates the trajectory per sample)
@@ -175,7 +175,7 @@ def figure(plans: list[MotionPlan], path, target_deg: float, title: str) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.logio import atomic_write_bytes
 
     fig, ax = plt.subplots(figsize=(9, 6.6))
     for k, p in enumerate(plans):

@@ -120,10 +120,33 @@ def _remove_stale_stages(out: Path):
             shutil.rmtree(d, ignore_errors=True)
 
 
+def _dirname(spec: ReportSpec, size: str) -> str:
+    return spec.name if size == "full" else f"{spec.name}-{size}"
+
+
 def default_out(spec: ReportSpec, size: str) -> Path:
-    """reports/NAME (or NAME-quick, NAME-test) beside the spec file."""
-    base = spec.path.parent if spec.path is not None else Path.cwd() / "reports"
-    return base / (spec.name if size == "full" else f"{spec.name}-{size}")
+    """Where a report is rendered: ``./reports/NAME`` (or NAME-quick, NAME-test) of the current
+    directory for a spec found by name (the user's or a built-in one); beside the spec for a spec
+    given by its path."""
+    from .specs import builtin_dir, user_dir
+
+    if spec.path is None:
+        return user_dir() / _dirname(spec, size)
+    parent = spec.path.parent.resolve()
+    b = builtin_dir()
+    if parent == user_dir().resolve() or (b is not None and parent == b.resolve()):
+        return user_dir() / _dirname(spec, size)
+    return spec.path.parent / _dirname(spec, size)
+
+
+def committed_runs(spec: ReportSpec, size: str, out: Path) -> Path:
+    """The committed runs a render reads: ``out/runs`` if it has any, else those beside the spec
+    (a built-in report rendered from another directory still computes nothing it has committed)."""
+    mine = out / RUNS_DIR
+    if mine.is_dir() or spec.path is None:
+        return mine
+    beside = spec.path.parent / _dirname(spec, size) / RUNS_DIR
+    return beside if beside.is_dir() else mine
 
 
 def render(name, size: str = "full", executor: str = "processes", results=None, out=None, jobs=None, scheduler=None, progress=None, recompute: bool = False) -> Rendered:
@@ -136,7 +159,7 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
     t0 = time.perf_counter()
     spec = load_spec(name)
     try:
-        mod = importlib.import_module(f"compare.reports_lib.{spec.kind}")
+        mod = importlib.import_module(f"northbench.compare.reports_lib.{spec.kind}")
     except ModuleNotFoundError:
         raise ReportError(f"{spec.source}: report.kind: no renderer {spec.kind!r} (compare/reports_lib/{spec.kind}.py)") from None
     out = Path(out) if out is not None else default_out(spec, size)
@@ -156,7 +179,7 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
 def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float, recompute: bool = False) -> Rendered:
     from .store import DEFAULT_RESULTS
 
-    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress, committed=out / RUNS_DIR, recompute=recompute)
+    rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress, committed=committed_runs(spec, size, out), recompute=recompute)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Mean of empty slice.*")
         warnings.filterwarnings("ignore", message=".*invalid value encountered.*")

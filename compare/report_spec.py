@@ -78,10 +78,12 @@ def spec_path(name) -> Path:
         if not p.is_file():
             raise ReportError(f"{p}: report spec not found")
         return p
-    for c in (Path.cwd() / "reports" / f"{name}.toml", ROOT / "reports" / f"{name}.toml"):
-        if c.is_file():
-            return c
-    raise ReportError(f"{name}: no such report (looked for reports/{name}.toml)")
+    from .specs import find, looked_in
+
+    s = find(str(name))
+    if s is None:
+        raise ReportError(f"{name}: no such report (looked for {looked_in(str(name))}; `northbench list reports` lists them)")
+    return s.path
 
 
 def spec_kinds(root) -> dict[str, str]:

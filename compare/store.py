@@ -147,8 +147,13 @@ TAIL_COLUMNS = [
     ("wall_time_s", pa.float64()),
     ("real_time_factor", pa.float64()),
 ]
-FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS]
+# provenance, written by the store (not by the row builder, so not part of a row's code fingerprint):
+# the suite version that computed the row. Rows written before the column existed were all made by 0.1.0.
+PROVENANCE_COLUMNS = [("suite_version", pa.string())]
+LEGACY_VERSION = "0.1.0"
+FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS + PROVENANCE_COLUMNS]
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
+NOT_REPRODUCED = TIMING_COLUMNS + ("suite_version",)  # columns a recomputation need not reproduce
 
 
 class StoreWarning(UserWarning):
@@ -170,7 +175,21 @@ def _arrow_table(columns: dict, grid_keys=()) -> pa.Table:
     for name, typ in TAIL_COLUMNS:
         fields.append(pa.field(name, typ))
         arrays.append(pa.array(columns[name], type=typ))
+    from .version import suite_version
+
+    n = len(columns["key"])
+    fields.append(pa.field("suite_version", pa.string()))
+    arrays.append(pa.array(columns.get("suite_version") or [suite_version()] * n, type=pa.string()))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def _with_provenance(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows read back: a file written before the provenance column existed was written by 0.1.0."""
+    if "suite_version" not in df.columns:
+        df["suite_version"] = LEGACY_VERSION
+    elif df["suite_version"].isna().any():
+        df["suite_version"] = df["suite_version"].fillna(LEGACY_VERSION)
+    return df
 
 
 class ResultsStore:
@@ -394,7 +413,7 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
     merged += tables
     if not merged:
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = pa.concat_tables(merged, promote_options="permissive").to_pandas()
+    df = _with_provenance(pa.concat_tables(merged, promote_options="permissive").to_pandas())
     return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
@@ -403,7 +422,7 @@ def write_compacted(df: pd.DataFrame, path) -> Path:
     """Write a campaign's rows as one Parquet file, atomically (sorted, zstd, dictionary-encoded)."""
     import io
 
-    from scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.logio import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -427,7 +446,7 @@ def read_committed(path, keys=None) -> pd.DataFrame:
     except Exception as e:
         warnings.warn(f"{path}: unreadable committed runs skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=2)
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = t.to_pandas()
+    df = _with_provenance(t.to_pandas())
     if keys is not None:
         df = df[df["key"].isin(set(keys))]
     return df.reset_index(drop=True)

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.crlb import bound_model, heading_bound  # noqa: F401 (bound_model re-exported)
-from scenarios.logio import atomic_write_text
-from scenarios.record import Truth
+from northbench.scenarios.crlb import bound_model, heading_bound  # noqa: F401 (bound_model re-exported)
+from northbench.scenarios.logio import atomic_write_text
+from northbench.scenarios.record import Truth
 
 
 def truth_path(log_path) -> Path:

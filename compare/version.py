@@ -1,12 +1,9 @@
-"""The suite's version: the installed distribution's (pyproject.toml is its one source)."""
+"""The suite's version: ``northbench.__version__``, its one source (pyproject.toml reads it too)."""
 
 from __future__ import annotations
 
 
 def suite_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+    from northbench import __version__
 
-    try:
-        return version("northbench")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    return __version__

@@ -21,10 +21,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from scenarios.earth import heading_jacobian_body, heading_from_matrix
-from scenarios.record import ImuRecord
-from scenarios.sensors import SensorModel
-from scenarios.units import wrap_angle
+from northbench.scenarios.earth import heading_jacobian_body, heading_from_matrix
+from northbench.scenarios.record import ImuRecord
+from northbench.scenarios.sensors import SensorModel
+from northbench.scenarios.units import wrap_angle
 
 MODELS = ("spatial", "planar")
 # what an estimator is, for the reports' reading: "smoother" (relinearises over the whole record),

@@ -2,7 +2,7 @@
 
 Modelled on scikit-learn's ``check_estimator`` / ``parametrize_with_checks``. In a plug-in's tests::
 
-    from estimators.checks import parametrize_with_checks
+    from northbench.estimators.checks import parametrize_with_checks
 
     @parametrize_with_checks([MyEstimator()])
     def test_conformance(estimator, check):
@@ -48,8 +48,8 @@ import inspect
 
 import numpy as np
 
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
 
 from .base import ASSUMPTIONS, FAMILIES, MODELS, Estimate, Estimator, UnsupportedInput
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
-from scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+from northbench.scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
+from northbench.scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem

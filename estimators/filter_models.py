@@ -46,8 +46,8 @@ import math
 
 import numpy as np
 
-from scenarios.earth import OMEGA_IE, earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
-from scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
+from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
+from northbench.scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
 
 from .base import Problem
 from .preintegration import Bins, preintegrate

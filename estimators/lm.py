@@ -25,7 +25,7 @@ from typing import NamedTuple
 import gtsam
 import numpy as np
 
-from scenarios.earth import heading_from_matrix, heading_jacobian_body
+from northbench.scenarios.earth import heading_from_matrix, heading_jacobian_body
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from scenarios.earth import OMEGA_IE
+from northbench.scenarios.earth import OMEGA_IE
 
 from .base import Estimate, EstimateBuilder, Problem
 from .preintegration import preintegrate

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.record import ImuRecord
-from scenarios.rotations import quat_mul_components, skew
+from northbench.scenarios.record import ImuRecord
+from northbench.scenarios.rotations import quat_mul_components, skew
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
@@ -362,7 +362,7 @@ def zeroth_order_heading_error(record: ImuRecord, bin_s: float, latitude: float)
     a steady turn, an upper estimate where the turn rate changes sign (the offsets then partly
     cancel) — and the RMS yaw rate. "Up" is the direction of the mean specific force of the bin.
     """
-    from scenarios.earth import OMEGA_IE
+    from northbench.scenarios.earth import OMEGA_IE
 
     g = np.nan_to_num(record.gyro)
     f = np.nan_to_num(record.accel)

@@ -15,13 +15,13 @@ from .base import Estimator
 GROUP = "northbench.estimators"
 
 BUILTINS: dict[str, str] = {
-    "coarse": "estimators.coarse:Coarse",
-    "lm": "estimators.lm:LevenbergMarquardt",
-    "isam2": "estimators.isam2:ISAM2Smoother",
-    "ekf": "estimators.ekf:EKF",
-    "ukf": "estimators.ukf:UKF",
-    "ekf-rts": "estimators.ekf:EKFRTS",
-    "iekf": "estimators.iekf:IEKF",
+    "coarse": "northbench.estimators.coarse:Coarse",
+    "lm": "northbench.estimators.lm:LevenbergMarquardt",
+    "isam2": "northbench.estimators.isam2:ISAM2Smoother",
+    "ekf": "northbench.estimators.ekf:EKF",
+    "ukf": "northbench.estimators.ukf:UKF",
+    "ekf-rts": "northbench.estimators.ekf:EKFRTS",
+    "iekf": "northbench.estimators.iekf:IEKF",
 }
 
 DEFAULT = "isam2"  # the best smoother: online, and efficient at the bound

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios.rotations import skew
+from northbench.scenarios.rotations import skew
 
 from .spatial_graph import SpatialFactors, _exp_m, _jr, _log_m
 

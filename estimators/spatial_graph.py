@@ -32,9 +32,9 @@ import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenarios.earth import earth_rate_ned, level_from_specific_force
-from scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
-from scenarios.sensors import SensorModel
+from northbench.scenarios.earth import earth_rate_ned, level_from_specific_force
+from northbench.scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
+from northbench.scenarios.sensors import SensorModel
 
 from .preintegration import Bins
 

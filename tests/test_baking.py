@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.report import load_spec
-from compare.reports_lib import baking
+from northbench.compare.report import load_spec
+from northbench.compare.reports_lib import baking
 
 ROOT = Path(__file__).resolve().parent.parent
 

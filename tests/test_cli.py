@@ -11,9 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scenarios.spec import ScenarioSpec, SpecError
+from northbench.scenarios.spec import ScenarioSpec, SpecError
 
-NB = [sys.executable, "-m", "compare.cli"]
+NB = [sys.executable, "-m", "northbench"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -337,8 +337,8 @@ def test_align_messages(good, tmp_path):
 
 
 def test_align_stops_at_its_deadline(good, monkeypatch, capsys):
-    import estimators.deadline as dl
-    from compare.cli import main
+    import northbench.estimators.deadline as dl
+    from northbench.compare.cli import main
 
     monkeypatch.setattr(dl, "expected_seconds", lambda n, T, b=None: 0.05)
     assert main(["align", str(good), "--latitude", "40", "--json"]) == 2
@@ -351,7 +351,7 @@ def test_align_stops_at_its_deadline(good, monkeypatch, capsys):
 def test_version_is_the_distributions():
     from importlib.metadata import version
 
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "--version"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "northbench", "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == f"northbench {version('northbench')}"
 
 

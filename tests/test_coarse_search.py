@@ -14,13 +14,13 @@ import gtsam
 import numpy as np
 import pytest
 
-from estimators.lm import CoarseSearch, global_start, lm_params, node_at, spatial_noise
-from estimators.preintegration import preintegrate
-from estimators.rigid import RigidProblem, prefix_products
-from estimators.spatial_graph import A, B, R, SpatialFactors, _exp_m
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
-from scenarios.earth import heading_from_matrix
+from northbench.estimators.lm import CoarseSearch, global_start, lm_params, node_at, spatial_noise
+from northbench.estimators.preintegration import preintegrate
+from northbench.estimators.rigid import RigidProblem, prefix_products
+from northbench.estimators.spatial_graph import A, B, R, SpatialFactors, _exp_m
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
+from northbench.scenarios.earth import heading_from_matrix
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from estimators import registry
-from estimators.base import EstimateBuilder, Estimator
-from estimators.checks import check_estimator, parametrize_with_checks
-from estimators.lm import LevenbergMarquardt
-from scenarios.earth import OMEGA_IE, level_from_specific_force
+from northbench.estimators import registry
+from northbench.estimators.base import EstimateBuilder, Estimator
+from northbench.estimators.checks import check_estimator, parametrize_with_checks
+from northbench.estimators.lm import LevenbergMarquardt
+from northbench.scenarios.earth import OMEGA_IE, level_from_specific_force
 
 BUILTINS = [registry.make(n) for n in registry.BUILTINS]
 

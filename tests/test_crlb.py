@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
 
 OMEGA = 7.292115e-5
 DEG = math.pi / 180.0

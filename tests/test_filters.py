@@ -22,12 +22,12 @@ import time
 import numpy as np
 import pytest
 
-from estimators import registry
-from estimators.checks import check_contract
-from estimators.registry import make
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
-from scenarios.earth import OMEGA_IE
+from northbench.estimators import registry
+from northbench.estimators.checks import check_contract
+from northbench.estimators.registry import make
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
+from northbench.scenarios.earth import OMEGA_IE
 
 FILTERS = ("ekf", "ukf", "ekf-rts")
 ROOT_SEED = 20240611
@@ -227,7 +227,7 @@ def test_heading_hypotheses():
 
 
 def test_prior_helpers():
-    from estimators.filter_models import UNKNOWN_HEADING_SIGMA, heading_hypotheses, mixture_report, resolve_initial_heading
+    from northbench.estimators.filter_models import UNKNOWN_HEADING_SIGMA, heading_hypotheses, mixture_report, resolve_initial_heading
 
     assert resolve_initial_heading(None, None) == (0.0, UNKNOWN_HEADING_SIGMA)
     assert np.isclose(np.degrees(UNKNOWN_HEADING_SIGMA), 103.923, atol=1e-3)

@@ -14,9 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.campaign import Campaign, CampaignError, load_campaign
-from compare.runner import RunStats, execute_unit, run_campaign
-from compare.store import StoreWarning, load
+from northbench.compare.campaign import Campaign, CampaignError, load_campaign
+from northbench.compare.runner import RunStats, execute_unit, run_campaign
+from northbench.compare.store import StoreWarning, load
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = re.compile(r"wall|elapsed|runtime|seconds|real.?time|timestamp|created|host|worker|pid", re.I)
@@ -66,7 +66,7 @@ def strip(df: pd.DataFrame) -> pd.DataFrame:
 
 def cli(*args, cwd=None, timeout=300):
     env = dict(os.environ, PYTHONWARNINGS="default")
-    return subprocess.run([sys.executable, "-m", "compare.cli", *args], cwd=cwd or ROOT, capture_output=True, text=True, timeout=timeout, env=env)
+    return subprocess.run([sys.executable, "-m", "northbench", *args], cwd=cwd or ROOT, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -120,7 +120,7 @@ def test_estimator_validation(tmp_path, est, pattern):
 def test_campaign_file_errors(tmp_path):
     with pytest.raises(CampaignError, match="campaign file not found"):
         load_campaign(tmp_path / "missing.toml")
-    with pytest.raises(CampaignError, match=r"no such campaign \(looked for reports/nosuch\.toml\)"):
+    with pytest.raises(CampaignError, match=r"no such campaign \(looked for reports/nosuch\.toml .*built-in specs"):
         load_campaign("nosuch")
     with pytest.raises(CampaignError, match="not valid TOML"):
         load_campaign(write(tmp_path, "[campaign\n"))
@@ -131,7 +131,7 @@ def test_campaign_file_errors(tmp_path):
 def test_shipped_smoke_campaign_is_valid_and_lists_all_five():
     import tomllib
 
-    from estimators import registry
+    from northbench.estimators import registry
 
     raw = tomllib.loads((ROOT / "reports" / "smoke.toml").read_text())
     assert [e["name"] for e in raw["estimator"]] == ["coarse", "lm", "isam2", "ekf", "ukf"]
@@ -308,7 +308,7 @@ def test_sigkill_midway_then_resume_matches_uninterrupted(tmp_path):
     ref = run_campaign(Campaign.from_toml(p), executor="serial", results=tmp_path / "ref")
     planned = len(ref) // 2
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "run", str(p), "--executor", "serial", "--results", str(out)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
@@ -328,7 +328,7 @@ def test_sigkill_midway_then_resume_matches_uninterrupted(tmp_path):
 
 
 def test_compaction_keeps_rows_resumability_and_staleness(tmp_path):
-    from compare.store import COMPACTED, ResultsStore
+    from northbench.compare.store import COMPACTED, ResultsStore
 
     camp = Campaign.from_toml(write(tmp_path, TINY.format(runs=3)))
     ref = run_campaign(camp, executor="serial", results=tmp_path / "r")

@@ -8,13 +8,13 @@ import functools
 import numpy as np
 import pytest
 
-from estimators import registry
-from estimators.checks import check_contract
-from estimators.iekf import IEKF
-from estimators.registry import make
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
-from compare.metrics import chi2_band
+from northbench.estimators import registry
+from northbench.estimators.checks import check_contract
+from northbench.estimators.iekf import IEKF
+from northbench.estimators.registry import make
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
+from northbench.compare.metrics import chi2_band
 
 
 def ang_err(a, b):

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from compare import fingerprint
-from compare.aiding import Aid, aid_draws, aided_bound
-from compare.campaign import Campaign
-from compare.execute import execute_unit
-from compare.metrics import efficiency, efficiency_ci, judged_failure, rms_bound
-from estimators import registry
-from estimators.base import Estimator
-from scenarios import ScenarioSpec, generate
+from northbench.compare import fingerprint
+from northbench.compare.aiding import Aid, aid_draws, aided_bound
+from northbench.compare.campaign import Campaign
+from northbench.compare.execute import execute_unit
+from northbench.compare.metrics import efficiency, efficiency_ci, judged_failure, rms_bound
+from northbench.estimators import registry
+from northbench.estimators.base import Estimator
+from northbench.scenarios import ScenarioSpec, generate
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -121,7 +121,7 @@ def test_compare_knows_no_estimator_by_name():
 
 
 def test_campaign_checks_hyper_parameters_against_the_declared_constraints():
-    from compare.campaign import CampaignError
+    from northbench.compare.campaign import CampaignError
 
     d = {"campaign": {"name": "c"}, "scenario": {"duration_s": 20}, "estimator": [{"name": registry.DEFAULT, "params": {"bin_s": 100.0}}]}
     with pytest.raises(CampaignError, match=r"params\.bin_s: expected a number in \[0\.01, 60\] s"):
@@ -148,13 +148,13 @@ def test_fingerprint_ignores_docstrings_and_comments_but_not_constants(tmp_path,
 
 
 def _copy_project(dst: Path):
-    for d in ("scenarios", "estimators", "compare"):
+    for d in ("northbench", "scenarios", "estimators", "compare"):
         shutil.copytree(ROOT / d, dst / d, ignore=shutil.ignore_patterns("__pycache__"))
 
 
 def _run(cwd: Path, toml: Path, results: Path) -> tuple[int, int, int]:
     env = {**os.environ, "PYTHONPATH": str(cwd)}
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "run", str(toml), "--executor", "serial", "--results", str(results)], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, "-m", "northbench", "run", str(toml), "--executor", "serial", "--results", str(results)], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     m = re.search(r"(\d+) computed, (\d+) already stored \((\d+) of the computed replace rows made by other code\)", r.stdout)
     assert m, r.stdout
@@ -172,7 +172,7 @@ def test_editing_a_constant_recomputes_and_reverting_serves_the_stored_rows(tmp_
     toml = tmp_path / "t.toml"
     toml.write_text('[campaign]\nname = "fp"\nruns = 2\nseed = 1\n[scenario]\nmotion = "static"\nduration_s = 20\n[[estimator]]\nname = "coarse"\n')
     res = tmp_path / "results"
-    check = subprocess.run([sys.executable, "-c", "import scenarios, compare; print(scenarios.__file__)"], cwd=proj, env={**os.environ, "PYTHONPATH": str(proj)}, capture_output=True, text=True)
+    check = subprocess.run([sys.executable, "-c", "import northbench.scenarios, northbench.compare; print(northbench.scenarios.__file__)"], cwd=proj, env={**os.environ, "PYTHONPATH": str(proj)}, capture_output=True, text=True)
     assert check.stdout.strip().startswith(str(proj)), check.stdout  # the copy is what runs
     assert _run(proj, toml, res) == (2, 0, 0)
     assert _run(proj, toml, res) == (0, 2, 0)
@@ -187,7 +187,7 @@ def test_editing_a_constant_recomputes_and_reverting_serves_the_stored_rows(tmp_
 
 # --- sigma that covers the error ---------------------------------------------------------------
 def test_zeroth_order_closed_form_matches_the_steady_turn():
-    from estimators.preintegration import zeroth_order_heading_error
+    from northbench.estimators.preintegration import zeroth_order_heading_error
 
     rec, tr = generate(ScenarioSpec(motion="carousel", yaw_rate_deg_s=6.0, duration_s=60.0), 1)
     err, rate = zeroth_order_heading_error(rec, 1.0, tr.latitude)
@@ -196,7 +196,7 @@ def test_zeroth_order_closed_form_matches_the_steady_turn():
 
 def test_align_refuses_zeroth_order_where_its_integration_term_dominates(tmp_path):
     log = tmp_path / "car.csv"
-    nb = [sys.executable, "-m", "compare.cli"]
+    nb = [sys.executable, "-m", "northbench"]
     r = subprocess.run(nb + ["simulate", "--motion", "carousel", "--yaw-rate", "6", "--grade", "tactical", "--latitude", "40", "--heading", "10", "--duration", "300", "--seed", "2", "-o", str(log), "-q"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     for est in ("isam2", "lm", "ekf"):

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scenarios import logio
-from scenarios.earth import OMEGA_IE, earth_rate_ned
-from scenarios.logio import COLUMNS, LogError, atomic_write_bytes, atomic_write_text, read_log, write_log
-from scenarios.record import ImuRecord
-from scenarios.units import DEG
+from northbench.scenarios import logio
+from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned
+from northbench.scenarios.logio import COLUMNS, LogError, atomic_write_bytes, atomic_write_text, read_log, write_log
+from northbench.scenarios.record import ImuRecord
+from northbench.scenarios.units import DEG
 
 
 # ---------------------------------------------------------------------------------------------- helpers

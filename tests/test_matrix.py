@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from estimators import registry
-from scenarios import ScenarioSpec, generate
-from scenarios.crlb import heading_bound
-from scenarios.earth import OMEGA_IE
+from northbench.estimators import registry
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.crlb import heading_bound
+from northbench.scenarios.earth import OMEGA_IE
 from scipy.stats import chi2
 
 from .matrix import ROWS

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare import metrics as M
+from northbench.compare import metrics as M
 
 R = np.radians
 

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from compare import noise as nz
-from scenarios import ScenarioSpec, generate, sensor_model
-from scenarios import noisefile as nf
-from scenarios.sensors import grade_names
+from northbench.compare import noise as nz
+from northbench.scenarios import ScenarioSpec, generate, sensor_model
+from northbench.scenarios import noisefile as nf
+from northbench.scenarios.sensors import grade_names
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SEEDS = range(20)
@@ -20,7 +20,7 @@ SEEDS = range(20)
 
 def nb(*args):
     env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, "-m", "compare.cli", *args], capture_output=True, text=True, env=env, timeout=300)
+    return subprocess.run([sys.executable, "-m", "northbench", *args], capture_output=True, text=True, env=env, timeout=300)
 
 
 def _coverage(spec_kw, truth, sensors, dur, rate, seeds=SEEDS):

@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from compare import noise as nz
-from compare import plan as pl
-from scenarios import ScenarioSpec, generate, sensor_model
-from scenarios import noisefile as nf
+from northbench.compare import noise as nz
+from northbench.compare import plan as pl
+from northbench.scenarios import ScenarioSpec, generate, sensor_model
+from northbench.scenarios import noisefile as nf
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def nb(*args):
     env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, "-m", "compare.cli", *args], capture_output=True, text=True, env=env, timeout=300)
+    return subprocess.run([sys.executable, "-m", "northbench", *args], capture_output=True, text=True, env=env, timeout=300)
 
 
 def test_six_motions_over_ten_minutes_within_two_seconds():
@@ -80,7 +80,7 @@ def _rms_interval(err, level=0.95):
 @pytest.mark.parametrize("motion", ["static", "carousel", "random-yaw"])
 def test_plan_matches_lm_monte_carlo_rms(motion):
     """σ of the final heading at 2, 5 and 10 min inside the 95 % sampling interval of lm's RMS over 50 runs (fog, 40°)."""
-    from estimators import registry
+    from northbench.estimators import registry
 
     sensor = sensor_model("fog")
     times = np.array([120.0, 300.0, 600.0])
@@ -105,7 +105,7 @@ def test_plan_matches_lm_monte_carlo_rms(motion):
 def test_noise_file_round_trip_through_align(tmp_path):
     """noise on a simulated static log → noise file → align with it: NEES over seeds inside its χ² band,
     as with the true noise parameters."""
-    from estimators import registry
+    from northbench.estimators import registry
 
     kw = dict(grade="stim300", gyro_arw_deg_rt_h=0.05, gyro_instability_deg_h=0.5, gyro_correlation_time_s=60.0,
               gyro_bias_sigma_deg_h=0.5)

@@ -4,9 +4,9 @@ the Jacobian's own JᵀJ and Jᵀr; its Levenberg–Marquardt minimum is a stati
 import numpy as np
 import pytest
 
-from estimators.base import Problem
-from estimators.planar import PlanarProblem
-from scenarios import ScenarioSpec, generate
+from northbench.estimators.base import Problem
+from northbench.estimators.planar import PlanarProblem
+from northbench.scenarios import ScenarioSpec, generate
 
 
 @pytest.fixture(scope="module")

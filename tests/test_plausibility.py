@@ -10,12 +10,12 @@ import warnings
 import numpy as np
 import pytest
 
-from estimators.deadline import SAFETY_FACTOR, DeadlineExceeded, expected_seconds, run_deadline
-from scenarios import ScenarioSpec, generate
-from scenarios import plausibility as P
-from scenarios.earth import OMEGA_IE, earth_rate_ned
-from scenarios.logio import FRAMES, read_log, write_log
-from scenarios.units import DEG, HOUR
+from northbench.estimators.deadline import SAFETY_FACTOR, DeadlineExceeded, expected_seconds, run_deadline
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios import plausibility as P
+from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned
+from northbench.scenarios.logio import FRAMES, read_log, write_log
+from northbench.scenarios.units import DEG, HOUR
 
 ARW = DEG / np.sqrt(HOUR)  # 1 deg/rt-h in rad/rt-s
 

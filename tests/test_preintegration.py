@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from estimators.preintegration import MAX_BIN_S, MIN_BIN_S, earth_rate_compensation, preintegrate
-from scenarios import ScenarioSpec, generate
+from northbench.estimators.preintegration import MAX_BIN_S, MIN_BIN_S, earth_rate_compensation, preintegrate
+from northbench.scenarios import ScenarioSpec, generate
 from .test_scenarios import prefix_product  # the scipy reference scan shared with the scenario tests
 
 OMEGA = 7.292115e-5

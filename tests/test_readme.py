@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from estimators.checks import check_estimator
+from northbench.estimators.checks import check_estimator
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()

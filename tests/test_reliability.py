@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from estimators import registry
-from scenarios import ScenarioSpec, generate
-from scenarios.sensors import GRADE_TABLE, MIXES
+from northbench.estimators import registry
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.sensors import GRADE_TABLE, MIXES
 
 from .test_harness import TINY  # the harness tests' tiny campaign (a `runs` placeholder)
 
@@ -101,8 +101,8 @@ def _strip(df):
 def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
     from dask.distributed import Client, LocalCluster
 
-    from compare.campaign import Campaign
-    from compare.runner import run_campaign
+    from northbench.compare.campaign import Campaign
+    from northbench.compare.runner import run_campaign
 
     p = tmp_path / "tiny.toml"
     p.write_text(TINY.format(runs=6))
@@ -131,7 +131,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     p.write_text(TINY.format(runs=30))
     out = tmp_path / "res"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "run", str(p), "--executor", "serial", "--results", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None and not ((out / "tiny").exists() and any((out / "tiny").glob("*.parquet"))):
@@ -144,6 +144,6 @@ def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     assert files
     for f in files:
         pd.read_parquet(f)  # every file kept is complete
-    r = subprocess.run([sys.executable, "-m", "compare.cli", "run", str(p), "--executor", "serial", "--results", str(out)],
+    r = subprocess.run([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],
                        cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr

@@ -13,9 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.cli import main
-from compare.report import ReportError, load_spec, render
-from compare.store import load
+from northbench.compare.cli import main
+from northbench.compare.report import ReportError, load_spec, render
+from northbench.compare.store import load
 
 ROOT = Path(__file__).resolve().parent.parent
 REPORTS = ["summary", "paper", "baking", "mixed"]
@@ -145,7 +145,7 @@ def test_paper_gross_errors_counts_false_minima_only():
     (below 1 deg) and a 2-deg error at a 0.5-deg bound (4 bounds) do not."""
     from types import SimpleNamespace
 
-    from compare.reports_lib.paper import _gross
+    from northbench.compare.reports_lib.paper import _gross
 
     est = SimpleNamespace(label="spatial-1s-exact", params={"bin_s": 1.0, "compensation": "exact"})
     df = pd.DataFrame(
@@ -179,7 +179,7 @@ def test_text_under_figures_carries_numbers_from_the_data(rendered):
     r = rendered["summary"]["second"]
     det = pd.read_csv(r.out / "detail.csv")
     md = (r.out / "index.md").read_text()
-    from compare.report import fmt
+    from northbench.compare.report import fmt
 
     lm = det[(det["scenario"] == "static") & (det["estimator"] == "coarse")].iloc[0]
     assert f"coarse assumes a static platform: {fmt(lm['rms_initial_deg'])}° on the static navigation-grade record against its known-rotation bound {fmt(lm['bound_initial_deg'])}°" in md
@@ -188,8 +188,8 @@ def test_text_under_figures_carries_numbers_from_the_data(rendered):
 
 
 def test_information_shares_sum_to_one():
-    from compare.reports_lib.mixed import information_shares
-    from scenarios import ScenarioSpec, generate
+    from northbench.compare.reports_lib.mixed import information_shares
+    from northbench.scenarios import ScenarioSpec, generate
 
     _, tr = generate(ScenarioSpec.from_mapping({"motion": "carousel", "duration_s": 60, "grade": "nav-heading", "tilt_deg": 5}), 3)
     d = information_shares(tr, [30.0, 60.0])
@@ -255,7 +255,7 @@ def test_cli_report_quick_from_a_spec_path(tmp_path, capsys):
 def test_failed_render_leaves_the_previous_report(tmp_path, monkeypatch):
     """A render that fails after its campaigns (or is interrupted) must not have removed the last good report;
     a later good render replaces it and drops files the new one no longer has."""
-    import compare.reports_lib.summary as summary
+    import northbench.compare.reports_lib.summary as summary
 
     spec = tmp_path / "tiny.toml"
     spec.write_text(TINY)
@@ -312,7 +312,7 @@ def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
     import subprocess
     import sys
 
-    nb = [sys.executable, "-m", "compare.cli"]
+    nb = [sys.executable, "-m", "northbench"]
     root = Path(__file__).resolve().parent.parent
     reps = subprocess.run(nb + ["list", "reports"], cwd=root, capture_output=True, text=True).stdout
     camps = subprocess.run(nb + ["list", "campaigns"], cwd=root, capture_output=True, text=True).stdout
@@ -322,8 +322,8 @@ def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
 
 
 def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path):
-    from compare.report import ReportError, render
-    from compare.store import read_committed, write_compacted
+    from northbench.compare.report import ReportError, render
+    from northbench.compare.store import read_committed, write_compacted
 
     out = tmp_path / "summary-test"
     first = render("summary", size="test", executor="serial", results=tmp_path / "a", out=out)
@@ -384,7 +384,7 @@ def _committed_reports():
 def test_a_committed_report_re_renders_from_its_committed_runs_alone(name):
     """Every run a committed report needs is in its runs/ with the key today's code gives it: a fresh
     clone re-renders it without computing (after a change to the code that makes rows, re-render it)."""
-    from compare.store import read_committed
+    from northbench.compare.store import read_committed
 
     spec = load_spec(name)
     for cid in spec.campaigns:

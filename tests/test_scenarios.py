@@ -15,8 +15,8 @@ import pytest
 from scipy import stats
 from scipy.spatial.transform import Rotation
 
-from scenarios import ScenarioSpec, SpecError, generate, sensor_model
-from scenarios.sensors import GRADE_TABLE
+from northbench.scenarios import ScenarioSpec, SpecError, generate, sensor_model
+from northbench.scenarios.sensors import GRADE_TABLE
 
 # ---------------------------------------------------------------------------------------- references
 
@@ -102,7 +102,7 @@ def test_hand_built_dcm_matches_scipy():
 
 
 def test_normal_gravity_reference_values():
-    from scenarios.earth import normal_gravity
+    from northbench.scenarios.earth import normal_gravity
 
     # WGS84 normal gravity at equator and pole (NIMA TR8350.2 table 3.4)
     assert somigliana(0.0) == pytest.approx(9.7803253359, abs=1e-10)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from compare.report import fmt, pct
+from northbench.compare.report import fmt, pct
 
 from .common import CYCLE, band, figure, minutes, nees_band, stats
 

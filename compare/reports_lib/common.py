@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from compare.metrics import chi2_band, rms, rms_bound, summarize
+from northbench.compare.metrics import chi2_band, rms, rms_bound, summarize
 
 N_BOOT = 400  # bootstrap resamples for the confidence intervals in figures and tables
 
@@ -22,7 +22,7 @@ def color_of(label: str, i: int = 0) -> str:
 
 def declarations(campaign) -> dict[str, dict]:
     """label → what its estimator declares: family, assumes, takes_aid, and whether this campaign aids it."""
-    from estimators import registry
+    from northbench.estimators import registry
 
     out = {}
     for e in campaign.estimators:

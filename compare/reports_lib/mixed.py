@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
-from compare.report import fmt
+from northbench.compare.report import fmt
 
 from .common import color_of, declarations, figure, minutes, ratio, stats
 
@@ -42,7 +42,7 @@ def _scaled_sensor(sensor, axis: int | None, accel: bool = False, s: float = 1.0
 
 def information_shares(truth, eval_times) -> pd.DataFrame:
     """Elasticity of the initial- and current-heading bound variance to each source, at eval_times."""
-    from scenarios.crlb import heading_bound
+    from northbench.scenarios.crlb import heading_bound
 
     base = heading_bound(truth, eval_times=eval_times)
     v0, v1 = base.initial**2, base.current**2
@@ -59,7 +59,7 @@ def information_shares(truth, eval_times) -> pd.DataFrame:
 
 
 def _info(R, grades, base_scenario):
-    from scenarios import ScenarioSpec, generate
+    from northbench.scenarios import ScenarioSpec, generate
 
     o = R.options
     tilts = list(o.get("info_tilts_deg", [0, 10]))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from compare.report import fmt
+from northbench.compare.report import fmt
 
 from .common import band, figure, finite, loglog_slope, minutes, ratio, stats
 
@@ -72,9 +72,9 @@ def _at_end(s):
 
 # ---------------------------------------------------------------------------------------------------
 def _fig4(R):
-    from scenarios import ScenarioSpec, generate
-    from scenarios.crlb import heading_bound
-    from scenarios.earth import OMEGA_IE
+    from northbench.scenarios import ScenarioSpec, generate
+    from northbench.scenarios.crlb import heading_bound
+    from northbench.scenarios.earth import OMEGA_IE
 
     o = R.options
     dur = float(o.get("fig4_duration_s", 600))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from compare.metrics import nees_summary
-from compare.report import fmt
+from northbench.compare.metrics import nees_summary
+from northbench.compare.report import fmt
 
 from .common import color_of, declarations, figure, last_time, minutes, ratio, stats
 
