@@ -1,12 +1,14 @@
-"""``isam2``: incremental smoothing (gtsam ISAM2) over the preintegral pose graph, estimate after each bin.
+"""``isam2``: incremental smoothing (gtsam ISAM2) over the preintegral pose graph.
 
 The same factors as ``lm`` (``spatial_graph``): zeroth-order compensation through the additive
 factor of eq. 14 (``ZerothGyro``), exact compensation through the inertial-frame formulation (stock
 AHRSFactor with zero omegaCoriolis and a levelling reference turning with the Earth). Bias is a
 variable; ISAM2 uses QR factorisation (Cholesky raises IndeterminateSystemException while heading is
-barely observable). One gyro factor and one new node per bin; the levelling factors enter in blocks
-of ``LEVEL_BLOCK`` bins, and before every estimate the bins not yet in a block are added as a partial
-block (replaced when the block completes), so each estimate uses all data so far.
+barely observable). One gyro factor and one new node per bin, handed to ISAM2 ``update_bins`` bins at a
+time (one ISAM2 update costs about as much for one bin as for ten) and always before an estimate or a
+global check; the levelling factors enter in blocks of ``LEVEL_BLOCK`` bins, and before every estimate
+the bins not yet in a block are added as a partial block (replaced when the block completes), so each
+estimate uses all data so far.
 
 Convergence from any initial heading: ISAM2 starts with heading 0. Gauss–Newton cannot leave the
 antipode of the true heading (the Earth-rate gradient vanishes there), so at checkpoints (every
@@ -31,7 +33,7 @@ from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.3"
+    version = "1.4"
     models = ("spatial",)
     online = True
     family = "smoother"
@@ -45,8 +47,9 @@ class ISAM2Smoother(Estimator):
         "heading_grid": P.HEADING_GRID,
         "coarse_bin_s": P.COARSE_BIN_S,
         "extra_iterations": P.Interval(0, 100, integer=True),
+        "update_bins": P.Interval(1, 10000, integer=True),
     }
-    summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, estimate after each bin"
+    summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, updated as the bins arrive"
 
     def __init__(
         self,
@@ -60,6 +63,7 @@ class ISAM2Smoother(Estimator):
         heading_grid=36,
         coarse_bin_s=10.0,
         extra_iterations=2,
+        update_bins=10,
     ):
         self.compensation = compensation
         self.bin_s = bin_s
@@ -70,6 +74,7 @@ class ISAM2Smoother(Estimator):
         self.heading_grid = heading_grid
         self.coarse_bin_s = coarse_bin_s
         self.extra_iterations = extra_iterations
+        self.update_bins = update_bins
 
     def _new_isam(self) -> gtsam.ISAM2:
         p = gtsam.ISAM2Params()
@@ -115,24 +120,26 @@ class ISAM2Smoother(Estimator):
             self._report(out, F, isam, eval_nodes[ei])
             ei += 1
         Rk, b = None, None
+        pending, pending_values, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
         for k in range(first, bins.K):
-            if Rk is None or k % self.relinearize_skip == 0:  # refresh the propagation from the estimate
+            if Rk is None or (k % self.relinearize_skip == 0 and not pending.size()):  # refresh the propagation from the estimate
                 Rk = isam.calculateEstimateRot3(R(k)).matrix()
                 b = np.asarray(isam.calculateEstimateVector(B))
-            g = gtsam.NonlinearFactorGraph()
             for f in F.gyro(k):
-                g.add(f)
-            remove = []
+                pending.add(f)
             if k + 1 - self._level_from >= LEVEL_BLOCK:  # a full block of levelling factors
-                g.add(F.level(self._level_from, k + 1))
-                remove = [] if self._partial is None else [self._partial]
+                pending.add(F.level(self._level_from, k + 1))
+                remove += [] if self._partial is None else [self._partial]
                 self._level_from, self._partial = k + 1, None
-            v = gtsam.Values()
             Rk = F.step(k, Rk, b)
-            v.insert(R(k + 1), gtsam.Rot3(Rk))
-            isam.update(g, v, remove)
+            pending_values.insert(R(k + 1), gtsam.Rot3(Rk))
             t_now = bins.node_time[k + 1]
-            if not settled and (t_now >= next_check or k + 1 == bins.K):
+            check = not settled and (t_now >= next_check or k + 1 == bins.K)
+            report = ei < len(eval_nodes) and eval_nodes[ei] <= k + 1
+            if check or report or (k + 1) % self.update_bins == 0 or k + 1 == bins.K:
+                isam.update(pending, pending_values, remove)
+                pending, pending_values, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+            if check:
                 next_check = t_now + self.check_every_s
                 search = search or self._coarse()
                 self._flush(F, isam, k + 1)
