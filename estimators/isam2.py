@@ -80,7 +80,7 @@ class ISAM2Smoother(Estimator):
         p = gtsam.ISAM2Params()
         p.setFactorization("QR")
         p.setRelinearizeThreshold(self.relinearize_threshold)
-        p.relinearizeSkip = int(self.relinearize_skip)
+        p.relinearizeSkip = max(1, int(self.relinearize_skip) // int(self.update_bins))  # relinearize_skip counts bins; ISAM2 counts updates
         return gtsam.ISAM2(p)
 
     def _rebuild(self, F: SpatialFactors, values: gtsam.Values, k_end: int, graph=None) -> gtsam.ISAM2:
