@@ -60,7 +60,7 @@ def _float_in(lo, hi, what):
 # ---------------------------------------------------------------------------------------------------
 def cmd_simulate(a) -> int:
     from northbench.scenarios import ScenarioSpec, generate
-    from northbench.scenarios.logio import write_log
+    from northbench.scenarios.logwrite import write_log
     from northbench.scenarios.spec import SpecError
 
     from .truthfile import truth_document, truth_path, write_truth

@@ -345,7 +345,7 @@ def plot(an: NoiseAnalysis, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from northbench.scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.atomic import atomic_write_bytes
 
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
     colors = {"x": "C0", "y": "C1", "z": "C2"}

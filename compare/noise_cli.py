@@ -28,7 +28,8 @@ def load_noise(path):
 
 def cmd_noise(a) -> int:
     from northbench.scenarios import noisefile as nf
-    from northbench.scenarios.logio import atomic_write_text, read_log
+    from northbench.scenarios.atomic import atomic_write_text
+    from northbench.scenarios.logio import read_log
 
     from . import noise as nz
 

@@ -175,7 +175,7 @@ def figure(plans: list[MotionPlan], path, target_deg: float, title: str) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from northbench.scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.atomic import atomic_write_bytes
 
     fig, ax = plt.subplots(figsize=(9, 6.6))
     for k, p in enumerate(plans):

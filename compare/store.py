@@ -422,7 +422,7 @@ def write_compacted(df: pd.DataFrame, path) -> Path:
     """Write a campaign's rows as one Parquet file, atomically (sorted, zstd, dictionary-encoded)."""
     import io
 
-    from northbench.scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.atomic import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from northbench.scenarios.atomic import atomic_write_text
 from northbench.scenarios.crlb import bound_model, heading_bound  # noqa: F401 (bound_model re-exported)
-from northbench.scenarios.logio import atomic_write_text
 from northbench.scenarios.record import Truth
 
 

@@ -1,48 +1,46 @@
-"""IMU log reader and writer (CSV or Parquet) with strict validation.
+"""IMU log reader (CSV or Parquet, the format of scenarios.logformat) with strict validation.
 
-Format
-------
-A table with columns ``time`` (s), ``gyro_x``, ``gyro_y``, ``gyro_z`` (rad/s) and ``accel_x``,
-``accel_y``, ``accel_z`` (m/s², specific force: a static FRD accelerometer reads ≈ [0, 0, −9.8]).
-The format is chosen by the extension: ``.csv`` or ``.parquet`` / ``.pq`` (case-insensitive).
-Extra columns are ignored. A sensor column that is entirely empty/NaN is an *absent* axis: it stays
-NaN in the record and is flagged False in ``gyro_axes`` / ``accel_axes``. Row k holds the mean rate /
-specific force over (t_{k−1}, t_k] (see ``scenarios.record``); with ``increments=True`` the columns
-hold delta-angles (rad) / delta-velocities (m/s) over the same interval instead.
-
-Body frame: FRD (x forward, y right, z down) unless ``frame`` says otherwise; ``RFU`` (x right,
-y forward, z up) and ``FLU`` (x forward, y left, z up) are converted to FRD on reading and back on
-writing. Both conversions are their own inverse.
-
-Errors
-------
-Bad input raises :class:`LogError` (a ``ValueError``) with a one-line message
-``"<path>: <what is wrong>; <what was expected>"`` that names the column and/or the data row
-(1-based, header excluded; blank CSV lines are not counted) and the time value where useful.
-Nothing but ``LogError`` escapes ``read_log`` for a bad file (argument type errors aside).
-
-Writing is atomic (temporary file in the target directory, then ``os.replace``); the helpers
-:func:`atomic_write_text` / :func:`atomic_write_bytes` use the same pattern for sidecar files.
+``read_log`` returns an FRD ``ImuRecord`` in s, rad/s and m/s². Bad input raises :class:`LogError` (a
+``ValueError``) with a one-line message ``"<path>: <what is wrong>; <what was expected>"`` that names
+the column and/or the data row (1-based, header excluded; blank CSV lines are not counted) and the time
+value where useful. Nothing but ``LogError`` escapes ``read_log`` for a bad file (argument type errors
+aside). The file is parsed by scenarios.logparse. The writer (scenarios.logwrite) and the atomic writes
+(scenarios.atomic) are importable from here too: ``write_log``, ``atomic_write_text``,
+``atomic_write_bytes``, ``WriteError``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import stat
-import tempfile
 import warnings
-from typing import Any, Callable, Iterator
+from typing import Callable
 
 import numpy as np
-import pandas as pd
 
+from . import atomic
 from . import plausibility as plaus
+from .atomic import WriteError, _one_line, atomic_write_bytes
 from .earth import OMEGA_IE
+from .logformat import (
+    ACCEL_COLUMNS,
+    COLUMNS,
+    FRAMES,
+    GYRO_COLUMNS,
+    TIME_COLUMN,
+    LogError,
+    _convert_frame,
+    _fail,
+    _frame,
+    _periods,
+    log_format,
+)
+from .logparse import _exc, _prescan, _read_table, _to_float
+from .logwrite import write_log
 from .record import ImuRecord
 from .units import DEG, G0
 
+# WriteError, atomic_write_bytes, write_log and the format's names are re-exported from their modules
 __all__ = [
     "LogError",
     "LogWarning",
@@ -58,20 +56,6 @@ __all__ = [
     "log_format",
 ]
 
-TIME_COLUMN = "time"
-GYRO_COLUMNS = ("gyro_x", "gyro_y", "gyro_z")
-ACCEL_COLUMNS = ("accel_x", "accel_y", "accel_z")
-COLUMNS = (TIME_COLUMN,) + GYRO_COLUMNS + ACCEL_COLUMNS
-
-# frame name → (axis permutation, signs): v_FRD = v_frame[:, perm] * signs. Each map is an involution,
-# so the same (perm, signs) also takes FRD back to the frame.
-FRAMES: dict[str, tuple[tuple[int, int, int], tuple[float, float, float]]] = {
-    "FRD": ((0, 1, 2), (1.0, 1.0, 1.0)),
-    "RFU": ((1, 0, 2), (1.0, 1.0, -1.0)),
-    "FLU": ((0, 1, 2), (1.0, -1.0, -1.0)),
-}
-
-_EXTENSIONS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 _GYRO_UNITS = {"rad/s": 1.0, "deg/s": DEG}
 
 # validation limits
@@ -85,15 +69,6 @@ G_UNITS_BAND = (0.8, 1.25)  # median |f| in this band looks like units of g
 ACCEL_BAND = (7.8, 11.8)  # m/s²: plausible median |f| (of window means)
 MAGNITUDE_WINDOW_S = 0.5  # s: the window over which |f| is averaged before the band is checked
 
-_PANDAS_MAJOR_MINOR = tuple(int(p) for p in pd.__version__.split(".")[:2] if p.isdigit())
-# pandas ≥ 3.1 parses every float with a correctly rounded converter and deprecates float_precision;
-# before that, "round_trip" is needed for a bit-exact CSV round trip.
-_CSV_FLOAT_KW = {} if _PANDAS_MAJOR_MINOR >= (3, 1) else {"float_precision": "round_trip"}
-
-
-class LogError(ValueError):
-    """An IMU log cannot be read or written; the one-line message names the file, column and row."""
-
 
 class LogWarning(UserWarning):
     """An IMU log is readable but unusual (see ``scenarios.plausibility``); one-line message."""
@@ -103,22 +78,9 @@ class LogWarning(UserWarning):
 # small helpers
 
 
-def _one_line(s: str) -> str:
-    return " ".join(str(s).replace("\r", " ").replace("\n", " ").split())
-
-
-def _fail(path, msg: str) -> LogError:
-    return LogError(_one_line(f"{os.fspath(path)}: {msg}"))
-
-
 def _t(x: float) -> str:
     """A time value, exactly (shortest repr)."""
     return repr(float(x))
-
-
-def _exc(e: BaseException) -> str:
-    text = _one_line(str(e))
-    return f"{type(e).__name__}: {text[:200] + '…' if len(text) > 200 else text}"
 
 
 def _names(cols, limit: int = 20) -> str:
@@ -129,203 +91,15 @@ def _names(cols, limit: int = 20) -> str:
     return shown or "none"
 
 
-def log_format(path) -> str:
-    """'csv' or 'parquet' from the file extension; LogError otherwise."""
-    ext = os.path.splitext(os.fspath(path))[1].lower()
-    try:
-        return _EXTENSIONS[ext]
-    except KeyError:
-        what = f"unsupported extension {ext!r}" if ext else "no file extension"
-        raise _fail(path, f"{what}; expected .csv, .parquet or .pq") from None
-
-
-def _frame(path, frame) -> tuple[str, tuple[int, int, int], np.ndarray]:
-    if not isinstance(frame, str) or frame.upper() not in FRAMES:
-        raise _fail(path, f"unknown body frame {frame!r}; expected one of {', '.join(FRAMES)} (case-insensitive)")
-    name = frame.upper()
-    perm, signs = FRAMES[name]
-    return name, perm, np.asarray(signs)
-
-
-def _convert_frame(v: np.ndarray, axes, perm, signs):
-    """Apply the (involutive) axis map: works FRAME → FRD and FRD → FRAME."""
-    return v[:, list(perm)] * signs, tuple(bool(axes[p]) for p in perm)
-
-
-def _periods(time: np.ndarray) -> np.ndarray:
-    """dt_k = t_k − t_{k−1}; dt_0 = median period (row 0 covers the interval before t_0)."""
-    d = np.diff(time)
-    return np.concatenate([[np.median(d)], d])
-
-
-# --------------------------------------------------------------------------------------------------
-# atomic writes
-
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
-
-
-class WriteError(OSError):
-    """An OSError on writing whose one-line message names the target file, not the temporary file."""
-
-    def __str__(self) -> str:
-        return str(self.args[1]) if len(self.args) > 1 else super().__str__()
-
-
-def _target_error(e: OSError, path: str, directory: str) -> WriteError:
-    why = e.strerror or type(e).__name__
-    if not os.path.isdir(directory):
-        fix = f"the directory {directory} does not exist; create it or choose another output path"
-    elif isinstance(e, PermissionError):
-        fix = f"the directory {directory} is not writable; choose another output path"
-    else:
-        fix = "expected a writable output path"
-    return WriteError(e.errno, _one_line(f"{path}: cannot write ({why}); {fix}"))
-
-
-@contextlib.contextmanager
-def _atomic_open(path, mode: str = "wb", **open_kw) -> Iterator[Any]:
-    """Yield a file object on a temporary file next to ``path``; on success fsync and os.replace it
-    onto ``path``; on any exception remove the temporary file and leave ``path`` untouched."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
-    except OSError as e:
-        raise _target_error(e, path, directory) from None
-    try:
-        try:
-            f = os.fdopen(fd, mode, **open_kw)
-        except BaseException:
-            os.close(fd)
-            raise
-        with f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        try:
-            perms = stat.S_IMODE(os.stat(path).st_mode)
-        except OSError:
-            perms = 0o666 & ~_UMASK
-        os.chmod(tmp, perms)
-        os.replace(tmp, path)
-    except BaseException as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(e, OSError) and tmp in (e.filename, e.filename2):
-            raise _target_error(e, path, directory) from None
-        raise
-    with contextlib.suppress(OSError):  # make the rename durable (best effort)
-        dfd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same directory, then os.replace)."""
-    with _atomic_open(path, "wb") as f:
-        f.write(data)
-
-
 def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
-    """Write ``text`` to ``path`` atomically; no newline translation."""
-    with _atomic_open(path, "w", encoding=encoding, newline="") as f:
-        f.write(text)
+    """Write ``text`` to ``path`` atomically; no newline translation (``scenarios.atomic``). Defined here,
+    not re-exported: scenarios.noisefile imports it from here, and the code fingerprint follows a name to
+    the module defining it; it leaves this module out, not scenarios.atomic."""
+    atomic.atomic_write_text(path, text, encoding)
 
 
 # --------------------------------------------------------------------------------------------------
 # reading
-
-
-def _read_table(path, fmt: str) -> tuple[list[str], Callable[[str], pd.Series], int]:
-    """Parse the file; return (header names, column getter, number of rows). Any parser failure is
-    a LogError."""
-    what = "CSV" if fmt == "csv" else "Parquet"
-    try:
-        if fmt == "csv":
-            try:
-                head = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, na_filter=False)
-            except pd.errors.EmptyDataError:
-                raise _fail(path, "empty file, no samples; expected a header line and at least 2 data rows") from None
-            raw = [str(c) for c in head.iloc[0].tolist()] if len(head) else []
-            names = [c.strip() for c in raw]
-            _check_duplicates(path, names)
-            if not any(c in COLUMNS for c in names):
-                return names, None, 0  # reported as missing columns
-            with warnings.catch_warnings():
-                # rows with more fields than the header: refuse rather than drop data or shift columns
-                warnings.simplefilter("error", pd.errors.ParserWarning)
-                df = pd.read_csv(path, header=0, index_col=False, low_memory=False, **_CSV_FLOAT_KW)
-            index = {s: i for i, s in enumerate(names)}
-            if len(df.columns) != len(names):  # pragma: no cover - defensive
-                raise _fail(path, f"header has {len(names)} fields but {len(df.columns)} columns were parsed; expected a rectangular table")
-
-            def get(name: str) -> pd.Series:
-                return df.iloc[:, index[name]]
-
-            return names, get, len(df)
-        import pyarrow.parquet as pq
-
-        table = pq.read_table(path)
-        names = [str(c).strip() for c in table.column_names]
-        _check_duplicates(path, names)
-        index = {s: i for i, s in enumerate(names)}
-
-        def get(name: str) -> pd.Series:
-            return table.column(index[name]).to_pandas()
-
-        return names, get, table.num_rows
-    except LogError:
-        raise
-    except UnicodeError as e:
-        raise _fail(path, f"not a readable {what} table (not UTF-8 text: {_exc(e)}); expected a {what} file") from None
-    except MemoryError:
-        raise
-    except Exception as e:  # pandas ParserError, pyarrow ArrowInvalid, OSError, …
-        raise _fail(path, f"not a readable {what} table ({_exc(e)}); expected a {what} file") from None
-
-
-def _check_duplicates(path, names) -> None:
-    seen = set()
-    for c in names:
-        if c in COLUMNS:
-            if c in seen:
-                raise _fail(path, f"column {c!r} appears more than once; expected each of {', '.join(COLUMNS)} once")
-            seen.add(c)
-
-
-def _to_float(s: pd.Series) -> tuple[np.ndarray | None, int | None]:
-    """(values, None) or (None, index of the first non-numeric entry)."""
-    dt = s.dtype
-    if pd.api.types.is_bool_dtype(dt):
-        return None, 0
-    if pd.api.types.is_numeric_dtype(dt) and not pd.api.types.is_complex_dtype(dt):
-        with np.errstate(all="ignore"):
-            return s.to_numpy(dtype=float, na_value=np.nan), None
-    if not (pd.api.types.is_object_dtype(dt) or pd.api.types.is_string_dtype(dt) or isinstance(dt, pd.CategoricalDtype)):
-        return None, 0  # datetime, timedelta, interval, complex, …
-    missing = s.isna().to_numpy(dtype=bool)
-    obj = s.astype(object).where(~missing, np.nan)
-    if pd.api.types.infer_dtype(obj, skipna=True) == "boolean":
-        return None, int(np.flatnonzero(~missing)[0]) if (~missing).any() else 0
-    coerced = pd.to_numeric(obj, errors="coerce")
-    if not pd.api.types.is_numeric_dtype(coerced.dtype) or pd.api.types.is_complex_dtype(coerced.dtype):
-        return None, 0
-    with np.errstate(all="ignore"):
-        vals = coerced.to_numpy(dtype=float, na_value=np.nan)
-    cand = np.flatnonzero(np.isnan(vals) & ~missing)
-    if cand.size:
-        # text spelling NaN ('nan', 'NaN', …) is a legitimate empty entry; anything else is not a number
-        token = pd.Series(obj.to_numpy()[cand], dtype=object).astype(str).str.strip().str.lower().isin(_NAN_TOKENS)
-        bad = cand[~token.to_numpy(dtype=bool)]
-        if bad.size:
-            return None, int(bad[0])
-    return vals, None
-
-
-_NAN_TOKENS = ("nan", "-nan", "+nan", "")
 
 
 def _row(k: int, time: np.ndarray | None = None) -> str:
@@ -581,112 +355,3 @@ def read_log(
     if tunits is not None:
         meta["time_units"] = tunits
     return ImuRecord(time, gyro, accel, gyro_axes, accel_axes, meta)
-
-
-PRESCAN_MIN_BYTES = 8 << 20  # smaller files are parsed whole in well under a second
-
-
-def _prescan(path: str, fmt: str) -> tuple[float, float] | None:
-    """(median period, duration) in the file's time unit from its first rows and last row, without
-    parsing the whole file; None for a small file or anything unexpected (the full read judges)."""
-    try:
-        if os.path.getsize(path) < PRESCAN_MIN_BYTES:
-            return None
-        if fmt == "csv":
-            head = pd.read_csv(path, nrows=2000, dtype=str, keep_default_na=False, skipinitialspace=True)
-            cols = [str(c).strip() for c in head.columns]
-            if TIME_COLUMN not in cols:
-                return None
-            j = cols.index(TIME_COLUMN)
-            t = pd.to_numeric(head.iloc[:, j], errors="coerce").to_numpy(dtype=float)
-            with open(path, "rb") as fh:
-                fh.seek(max(0, os.path.getsize(path) - 65536))
-                lines = [ln for ln in fh.read().decode("utf-8", "replace").splitlines() if ln.strip()]
-            t_last = float(lines[-1].split(",")[j])
-        else:
-            import pyarrow.parquet as pq
-
-            pf = pq.ParquetFile(path)
-            names = [str(c).strip() for c in pf.schema_arrow.names]
-            if TIME_COLUMN not in names:
-                return None
-            first = pf.read_row_group(0, columns=[pf.schema_arrow.names[names.index(TIME_COLUMN)]])
-            t = first.column(0).to_numpy(zero_copy_only=False).astype(float)[:2000]
-            last = pf.read_row_group(pf.num_row_groups - 1, columns=[pf.schema_arrow.names[names.index(TIME_COLUMN)]])
-            t_last = float(last.column(0).to_numpy(zero_copy_only=False)[-1])
-        d = np.diff(t)
-        if t.size < 3 or not (np.isfinite(d).all() and (d > 0).all() and math.isfinite(t_last)) or not t_last > t[0]:
-            return None
-        return float(np.median(d)), float(t_last - t[0])
-    except Exception:
-        return None
-
-
-# --------------------------------------------------------------------------------------------------
-# writing
-
-
-def _frame_for_write(record: ImuRecord, path, frame: str, increments: bool) -> pd.DataFrame:
-    _, perm, signs = _frame(path, frame)
-    time = np.asarray(record.time, dtype=float)
-    gyro = np.asarray(record.gyro, dtype=float)
-    accel = np.asarray(record.accel, dtype=float)
-    n = time.size
-    if time.ndim != 1 or gyro.shape != (n, 3) or accel.shape != (n, 3):
-        raise _fail(path, f"record shapes time {time.shape}, gyro {gyro.shape}, accel {accel.shape}; expected (n,), (n, 3), (n, 3)")
-    if len(record.gyro_axes) != 3 or len(record.accel_axes) != 3:
-        raise _fail(path, f"record axes flags {record.gyro_axes}, {record.accel_axes}; expected three booleans each")
-    g, g_axes = _convert_frame(gyro, record.gyro_axes, perm, signs)
-    a, a_axes = _convert_frame(accel, record.accel_axes, perm, signs)
-    if increments:
-        if n < 2:
-            raise _fail(path, f"increments need at least 2 samples, record has {n}")
-        with np.errstate(all="ignore"):
-            per = _periods(time)
-        if not (np.isfinite(per).all() and (per > 0).all()):
-            raise _fail(path, "increments need strictly increasing finite time; the record's time is not")
-        g = g * per[:, None]
-        a = a * per[:, None]
-    g = np.where(np.asarray(g_axes), g, np.nan)
-    a = np.where(np.asarray(a_axes), a, np.nan)
-    cols = {TIME_COLUMN: time}
-    cols.update({c: g[:, i] for i, c in enumerate(GYRO_COLUMNS)})
-    cols.update({c: a[:, i] for i, c in enumerate(ACCEL_COLUMNS)})
-    return pd.DataFrame(cols, columns=list(COLUMNS))
-
-
-def _write_csv(df: pd.DataFrame, f) -> None:
-    # float_format=None: pandas writes the shortest repr of each float64, so reading back is bit-exact.
-    df.to_csv(f, index=False, na_rep="", float_format=None, lineterminator="\n")
-
-
-def _write_parquet(df: pd.DataFrame, f) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    arrays = []
-    for c in COLUMNS:
-        v = df[c].to_numpy(dtype=float)
-        absent = c != TIME_COLUMN and bool(np.isnan(v).all())
-        arrays.append(pa.array(v, type=pa.float64(), mask=np.full(v.size, absent)))  # absent axis → nulls
-    pq.write_table(pa.Table.from_arrays(arrays, names=list(COLUMNS)), f)
-
-
-def write_log(record: ImuRecord, path, *, frame: str = "FRD", increments: bool = False) -> None:
-    """Write ``record`` (FRD, rad/s, m/s²) to ``path`` (.csv / .parquet / .pq) atomically.
-
-    frame: body frame to write ("FRD", "RFU", "FLU"). increments: write delta-angles / delta-velocities
-    (rate × dt_k, row 0 uses the median period). Absent axes are written empty (CSV: empty field;
-    Parquet: null). Columns: time, gyro_x, gyro_y, gyro_z, accel_x, accel_y, accel_z; no comment lines.
-    Bad arguments raise LogError; I/O failures propagate as OSError. On any failure an existing file at
-    ``path`` is left untouched and no temporary file remains.
-    """
-    spath = os.fspath(path)
-    fmt = log_format(spath)
-    df = _frame_for_write(record, spath, frame, increments)
-    if fmt == "csv":
-        with _atomic_open(spath, "w", encoding="utf-8", newline="") as f:
-            _write_csv(df, f)
-    else:
-        with _atomic_open(spath, "wb") as f:
-            _write_parquet(df, f)

@@ -1,4 +1,4 @@
-"""Tests for scenarios.logio: exact round trips, frame / increment conversion, refusals, atomic writes."""
+"""Tests for the IMU log I/O (scenarios.logio, logformat, logparse, logwrite, atomic): exact round trips, frame / increment conversion, refusals, atomic writes."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from northbench.scenarios import logio
+from northbench.scenarios import logio, logparse, logwrite
 from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned
 from northbench.scenarios.logio import COLUMNS, LogError, atomic_write_bytes, atomic_write_text, read_log, write_log
 from northbench.scenarios.record import ImuRecord
@@ -526,7 +526,7 @@ def test_failed_write_leaves_no_partial_file(tmp_path, rec, monkeypatch, ext, wr
         f.write("time,gyro_x\n0.0," if "b" not in getattr(f, "mode", "") else b"PAR1\x00\x00")
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(logio, writer, half_then_fail)
+    monkeypatch.setattr(logwrite, writer, half_then_fail)
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_log(rec, p)
     assert p.read_bytes() == b"old content"
@@ -711,7 +711,7 @@ def test_large_file_refused_from_its_ends_without_parsing(tmp_path, monkeypatch)
     df.to_csv(p, index=False, float_format="%.12e")
     q = tmp_path / "big.parquet"
     df.to_parquet(q, row_group_size=50_000)
-    monkeypatch.setattr(logio, "PRESCAN_MIN_BYTES", 1)
+    monkeypatch.setattr(logparse, "PRESCAN_MIN_BYTES", 1)
 
     def no_parse(*a, **k):
         raise AssertionError("the whole file was parsed")
