@@ -5,11 +5,12 @@ one row per evaluation time. The file name is the run's content key (compare.cam
 everything that determines the numbers), so a rerun computes only the keys that have no file, and a
 campaign interrupted at any moment — even by SIGKILL — resumes where it stopped.
 
-Writes are atomic: the table goes to a hidden temporary file in the same directory, is flushed and
-fsync'ed, then ``os.replace``'d onto its final name; a reader never sees a half-written file. Left-over
-temporaries of a killed writer (``.<key>.<pid>.tmp``) are removed by the next ``scan``. A file that
-cannot be read (truncated, corrupted, or not holding its own key) is reported with a warning
-(``StoreWarning``), renamed to ``<key>.parquet.corrupt`` and its run recomputed. Files of keys the
+Writes are atomic (scenarios.atomic): the table goes to a hidden temporary file in the same directory,
+is flushed and fsync'ed, then ``os.replace``'d onto its final name; a reader never sees a half-written
+file. Left-over temporaries of a killed writer (``.<file>.<random>.<pid>.tmp``, or ``.<key>.<pid>.tmp``
+of earlier versions) are removed by the next ``scan``. A file that cannot be read (truncated,
+corrupted, or not holding its own key) is reported with a warning (``StoreWarning``), renamed to
+``<key>.parquet.corrupt`` and its run recomputed. Files of keys the
 campaign no longer has (its configuration changed, or an estimator's version or defaults did) are
 renamed to ``<key>.parquet.stale`` when the campaign is run, so ``load`` and any ``*.parquet`` glob see
 exactly the current runs; they are renamed back, not recomputed, if that configuration returns.
@@ -90,7 +91,7 @@ DEFAULT_RESULTS = "results"
 COMPACTED = "compacted.pq"  # a campaign's compacted runs (``northbench store compact``)
 SUFFIX = ".parquet"
 STALE = ".stale"
-_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")
+_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")  # a writer's temporary file, its pid before ".tmp" (scenarios.atomic)
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 # (column, arrow type) for the fixed columns, in file order; grid columns are inserted after "key"
@@ -209,22 +210,16 @@ class ResultsStore:
     # --- writing -------------------------------------------------------------------------------
     def write(self, key: str, columns: dict, grid_keys=()) -> Path:
         """Write one run's rows atomically (temp file in the same directory, fsync, os.replace)."""
+        import io
+
+        from northbench.scenarios.atomic import atomic_write_bytes
+
         table = _arrow_table(columns, grid_keys)
         self.dir.mkdir(parents=True, exist_ok=True)
         final = self.path(key)
-        tmp = self.dir / f".{key}.{os.getpid()}.tmp"
-        try:
-            with open(tmp, "wb") as f:
-                pq.write_table(table, f, compression="zstd")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            try:
-                tmp.unlink()
-            except OSError:
-                pass
-            raise
+        buf = io.BytesIO()
+        pq.write_table(table, buf, compression="zstd")
+        atomic_write_bytes(final, buf.getvalue())
         return final
 
     # --- reading -------------------------------------------------------------------------------

@@ -1,9 +1,10 @@
 """Writes that are all or nothing: a temporary file in the target's directory, fsync, ``os.replace``.
 
-On any failure the target is left as it was and the temporary file (``.<target name>.<random>.tmp``)
-is removed. An OSError on writing is raised as :class:`WriteError`, whose one-line message names the
-target, not the temporary file. A new file gets the permissions ``open`` would give it; a replaced file
-keeps its own.
+On any failure the target is left as it was and the temporary file is removed. The temporary file is
+named ``.<target name>.<random>.<pid>.tmp``: a cleaner can tell a live writer's file from the left-over
+of a killed one (compare.store). An OSError on writing is raised as :class:`WriteError`, whose one-line
+message names the target, not the temporary file. A new file gets the permissions ``open`` would give
+it; a replaced file keeps its own.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def _atomic_open(path, mode: str = "wb", **open_kw) -> Iterator[Any]:
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix="." + os.path.basename(path) + ".", suffix=f".{os.getpid()}.tmp")
     except OSError as e:
         raise _target_error(e, path, directory) from None
     try:

@@ -147,3 +147,28 @@ def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     r = subprocess.run([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],
                        cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
+
+
+def test_scan_removes_a_killed_writers_temporary_files_and_keeps_a_live_ones(tmp_path):
+    """The store and the shared atomic writer agree on the temporary file's name: the writer's pid before
+    ``.tmp``. A scan removes the left-overs of dead writers (and of the store's earlier ``.<key>.<pid>.tmp``)
+    and keeps the file of a writer still alive."""
+    from northbench.compare.store import _TMP_RE, ResultsStore
+    from northbench.scenarios import atomic
+
+    w = tmp_path / "w"
+    w.mkdir()
+    with atomic._atomic_open(w / "k.parquet", "wb") as f:
+        f.write(b"x")
+        (tmp,) = os.listdir(w)
+    assert _TMP_RE.match(tmp) and tmp.startswith(".k.parquet.") and tmp.rsplit(".", 2)[-2] == str(os.getpid())
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    store = ResultsStore(tmp_path / "r", "c")
+    store.dir.mkdir(parents=True)
+    live = f".k1.parquet.abc_12xy.{os.getppid()}.tmp"
+    for name in (f".k1.parquet.abc_12xy.{dead.pid}.tmp", f".k2.{dead.pid}.tmp", live):
+        (store.dir / name).write_bytes(b"partial")
+    assert store.scan() == set()
+    assert os.listdir(store.dir) == [live]
