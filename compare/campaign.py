@@ -38,11 +38,12 @@ built in Python (``Campaign.from_mapping(dict)``, the same schema as a dict)::
 
 Validation: an unknown table or key, a wrong type or an out-of-range value raises ``CampaignError``
 (one line naming the file and key path, e.g. ``smoke.toml: estimator[1].params.bin_s: expected a
-number in [0.01, 60], got 'x'``). Scenario keys are checked by ``ScenarioSpec.from_mapping``,
-estimator names by the registry, hyper-parameter names by the class's ``_param_names()``, their values
-against the constraints the class declares (``Estimator.param_constraints``) and their types against
-the class defaults; finally each estimator is constructed once, so its own checks run before any work
-starts. Nothing here knows an estimator by name.
+number in [0.01, 60], got 'x'``). Scenario keys are checked by ``ScenarioSpec.from_mapping``; each
+``[[estimator]]`` entry by compare.campaign_estimators: its name by the registry, hyper-parameter
+names by the class's ``_param_names()``, their values against the constraints the class declares
+(``Estimator.param_constraints``) and their types against the class defaults; finally each estimator
+is constructed once, so its own checks run before any work starts. Nothing here knows an estimator by
+name.
 
 Seeds. Run ``i`` of a grid point uses ``SeedSequence(seed, spawn_key=(h, i))``, where ``h`` is a 64-bit
 hash of the canonical JSON of the point's full scenario spec. The data of a run therefore depend only
@@ -62,7 +63,6 @@ results store recomputes only keys that have no file, and a row made by other co
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -70,60 +70,22 @@ from pathlib import Path
 
 from northbench.scenarios import ScenarioSpec, SpecError
 
-from .aiding import DISTRIBUTIONS, Aid
+from .campaign_estimators import (  # CampaignError and EstimatorConfig are re-exported
+    CampaignError,
+    EstimatorConfig,
+    _estimator_config,
+    _fmt,
+    _int,
+    _num,
+)
 from .keys import KEY_HEX, canonical_json, content_hash, run_seed, scenario_hash64  # noqa: F401 (re-exported)
 
 SEED_SCHEME = "content-hash-v1"
 DEFAULT_QUICK_RUNS = 3
 MAX_RUNS = 1_000_000
 
-AIDING_PARAMS = ("initial_heading_deg", "initial_heading_sigma_deg")
-
-
-class CampaignError(ValueError):
-    """An invalid campaign; the message names the file and key path. One line."""
-
-
-# ---------------------------------------------------------------------------------------------------
-def _num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _fmt(v) -> str:
-    return repr(v)
-
-
 _CAMPAIGN_KEYS = {"name", "description", "runs", "quick_runs", "seed", "eval_times_s", "eval_every_s", "converged_threshold_deg", "bound_bin_s"}
 _TOP_KEYS = ("campaign", "scenario", "grid", "estimator")
-_ESTIMATOR_KEYS = ("name", "label", "params", "initial_heading_error_deg", "aid_distribution", "aid_sigma_deg")
-
-
-@dataclass(frozen=True)
-class EstimatorConfig:
-    label: str
-    name: str
-    version: str
-    params: dict  # resolved: every hyper-parameter with its value (defaults filled in)
-    given: dict  # the hyper-parameters as written (passed to the constructor)
-    aid: Aid | None = None  # the initial heading handed to an estimator that takes one
-    code: dict = field(default_factory=dict)  # compare.fingerprint.code_identity of the class
-
-    @property
-    def initial_heading_error_deg(self) -> float | None:
-        return self.aid.error_deg if self.aid is not None else None
-
-    def identity(self) -> dict:
-        return {
-            "label": self.label,
-            "name": self.name,
-            "version": self.version,
-            "params": self.params,
-            "aid": self.aid.identity() if self.aid is not None else None,
-        }
 
 
 @dataclass(frozen=True)
@@ -405,111 +367,6 @@ def _file_sha256(path) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
         return "unreadable"
-
-
-def _estimator_config(e, path: str, where: str) -> EstimatorConfig:
-    from northbench.estimators import registry
-
-    if not isinstance(e, dict):
-        raise CampaignError(f"{where}: {path}: expected a table with a name, got {_fmt(e)}")
-    for k in e:
-        if k not in _ESTIMATOR_KEYS:
-            raise CampaignError(f"{where}: {path}.{k}: unknown key (known: {', '.join(_ESTIMATOR_KEYS)})")
-    name = e.get("name")
-    if not isinstance(name, str) or not name:
-        raise CampaignError(f"{where}: {path}.name: expected an estimator name, got {_fmt(name)}")
-    try:
-        cls = registry.load(name)
-    except registry.UnknownEstimator as err:
-        raise CampaignError(f"{where}: {path}.name: {err}") from None
-    except Exception as err:  # a broken plug-in
-        raise CampaignError(f"{where}: {path}.name: estimator {name!r} cannot be loaded ({type(err).__name__}: {err})") from None
-    label = e.get("label", name)
-    if not isinstance(label, str) or not label or any(ch in label for ch in "\n\r\t"):
-        raise CampaignError(f"{where}: {path}.label: expected a non-empty one-line string, got {_fmt(label)}")
-    params = e.get("params", {})
-    if not isinstance(params, dict):
-        raise CampaignError(f"{where}: {path}.params: expected a table of hyper-parameters, got {_fmt(params)}")
-    names = cls._param_names()
-    defaults = _defaults(cls)
-    given = {}
-    for k, v in params.items():
-        pp = f"{path}.params.{k}"
-        if k not in names:
-            raise CampaignError(f"{where}: {pp}: unknown hyper-parameter of {name!r} (known: {', '.join(names) or 'none'})")
-        d = defaults.get(k)
-        bad_param = cls.check_params({k: v})
-        if bad_param:
-            raise CampaignError(f"{where}: {path}.params.{bad_param}")
-        if d is not None:
-            what = _type_mismatch(v, d)
-            if what:
-                raise CampaignError(f"{where}: {pp}: expected {what}, got {_fmt(v)}")
-        if isinstance(d, float) and _int(v):
-            v = float(v)  # 1 and 1.0 are one configuration
-        if isinstance(v, float) and not math.isfinite(v):
-            raise CampaignError(f"{where}: {pp}: expected a finite number, got {_fmt(v)}")
-        given[k] = v
-    aid = _aid_config(e, path, where, name, cls, given)
-    try:
-        trial = dict(given)
-        if aid is not None:
-            trial.update({"initial_heading_deg": 0.0, "initial_heading_sigma_deg": aid.sigma_deg})
-        inst = cls(**trial)
-        resolved = inst.get_params()
-    except Exception as err:
-        raise CampaignError(f"{where}: {path}.params: estimator {name!r} refuses these hyper-parameters ({' '.join(str(err).split())})") from None
-    if aid is not None:
-        for p in AIDING_PARAMS:
-            resolved[p] = "aided"  # per-run value, derived from the truth and the aid
-    resolved = json.loads(canonical_json(resolved))
-    from .fingerprint import code_identity
-
-    return EstimatorConfig(label=label, name=name, version=str(cls.version), params=resolved, given=given, aid=aid, code=code_identity(cls))
-
-
-def _aid_config(e: dict, path: str, where: str, name: str, cls, given: dict) -> Aid | None:
-    """The aid of an [[estimator]] table (initial_heading_error_deg, aid_distribution, aid_sigma_deg)."""
-    err = e.get("initial_heading_error_deg")
-    if err is None:
-        for k in ("aid_distribution", "aid_sigma_deg"):
-            if k in e:
-                raise CampaignError(f"{where}: {path}.{k}: needs initial_heading_error_deg (the scale of the aid)")
-        return None
-    if not (_num(err) and 0 < err <= 180):
-        raise CampaignError(f"{where}: {path}.initial_heading_error_deg: expected a number in (0, 180] degrees, got {_fmt(err)}")
-    if not cls.takes_aid:
-        raise CampaignError(f"{where}: {path}.initial_heading_error_deg: estimator {name!r} takes no initial heading (its class does not declare takes_aid)")
-    clash = [p for p in AIDING_PARAMS if p in given]
-    if clash:
-        raise CampaignError(f"{where}: {path}.params.{clash[0]}: set by the runner from initial_heading_error_deg; give one or the other")
-    dist = e.get("aid_distribution", "normal")
-    if dist not in DISTRIBUTIONS:
-        raise CampaignError(f"{where}: {path}.aid_distribution: expected one of {', '.join(DISTRIBUTIONS)}, got {_fmt(dist)}")
-    sig = e.get("aid_sigma_deg")
-    if sig is not None and not (_num(sig) and 0 < sig <= 180):
-        raise CampaignError(f"{where}: {path}.aid_sigma_deg: expected a declared sigma in (0, 180] degrees, got {_fmt(sig)}")
-    return Aid(error_deg=float(err), distribution=dist, declared_sigma_deg=None if sig is None else float(sig))
-
-
-def _defaults(cls) -> dict:
-    import inspect
-
-    sig = inspect.signature(cls.__init__)
-    return {p.name: p.default for p in sig.parameters.values() if p.kind == p.KEYWORD_ONLY and p.default is not inspect.Parameter.empty}
-
-
-def _type_mismatch(v, default) -> str | None:
-    """A description of the expected type if ``v`` does not match the default's type."""
-    if isinstance(default, bool):
-        return None if isinstance(v, bool) else "true or false"
-    if isinstance(default, int):
-        return None if _int(v) else "an integer"
-    if isinstance(default, float):
-        return None if _num(v) else "a number"
-    if isinstance(default, str):
-        return None if isinstance(v, str) else "a string"
-    return None
 
 
 def resolve_path(campaign) -> Path:
