@@ -5,11 +5,12 @@ one row per evaluation time. The file name is the run's content key (compare.cam
 everything that determines the numbers), so a rerun computes only the keys that have no file, and a
 campaign interrupted at any moment — even by SIGKILL — resumes where it stopped.
 
-Writes are atomic: the table goes to a hidden temporary file in the same directory, is flushed and
-fsync'ed, then ``os.replace``'d onto its final name; a reader never sees a half-written file. Left-over
-temporaries of a killed writer (``.<key>.<pid>.tmp``) are removed by the next ``scan``. A file that
-cannot be read (truncated, corrupted, or not holding its own key) is reported with a warning
-(``StoreWarning``), renamed to ``<key>.parquet.corrupt`` and its run recomputed. Files of keys the
+Writes are atomic (scenarios.atomic): the table goes to a hidden temporary file in the same directory,
+is flushed and fsync'ed, then ``os.replace``'d onto its final name; a reader never sees a half-written
+file. Left-over temporaries of a killed writer (``.<file>.<random>.<pid>.tmp``, or ``.<key>.<pid>.tmp``
+of earlier versions) are removed by the next ``scan``. A file that cannot be read (truncated,
+corrupted, or not holding its own key) is reported with a warning (``StoreWarning``), renamed to
+``<key>.parquet.corrupt`` and its run recomputed. Files of keys the
 campaign no longer has (its configuration changed, or an estimator's version or defaults did) are
 renamed to ``<key>.parquet.stale`` when the campaign is run, so ``load`` and any ``*.parquet`` glob see
 exactly the current runs; they are renamed back, not recomputed, if that configuration returns.
@@ -90,7 +91,7 @@ DEFAULT_RESULTS = "results"
 COMPACTED = "compacted.pq"  # a campaign's compacted runs (``northbench store compact``)
 SUFFIX = ".parquet"
 STALE = ".stale"
-_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")
+_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")  # a writer's temporary file, its pid before ".tmp" (scenarios.atomic)
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 # (column, arrow type) for the fixed columns, in file order; grid columns are inserted after "key"
@@ -147,8 +148,13 @@ TAIL_COLUMNS = [
     ("wall_time_s", pa.float64()),
     ("real_time_factor", pa.float64()),
 ]
-FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS]
+# provenance, written by the store (not by the row builder, so not part of a row's code fingerprint):
+# the suite version that computed the row. Rows written before the column existed were all made by 0.1.0.
+PROVENANCE_COLUMNS = [("suite_version", pa.string())]
+LEGACY_VERSION = "0.1.0"
+FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS + PROVENANCE_COLUMNS]
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
+NOT_REPRODUCED = TIMING_COLUMNS + ("suite_version",)  # columns a recomputation need not reproduce
 
 
 class StoreWarning(UserWarning):
@@ -170,7 +176,21 @@ def _arrow_table(columns: dict, grid_keys=()) -> pa.Table:
     for name, typ in TAIL_COLUMNS:
         fields.append(pa.field(name, typ))
         arrays.append(pa.array(columns[name], type=typ))
+    from .version import suite_version
+
+    n = len(columns["key"])
+    fields.append(pa.field("suite_version", pa.string()))
+    arrays.append(pa.array(columns.get("suite_version") or [suite_version()] * n, type=pa.string()))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def _with_provenance(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows read back: a file written before the provenance column existed was written by 0.1.0."""
+    if "suite_version" not in df.columns:
+        df["suite_version"] = LEGACY_VERSION
+    elif df["suite_version"].isna().any():
+        df["suite_version"] = df["suite_version"].fillna(LEGACY_VERSION)
+    return df
 
 
 class ResultsStore:
@@ -190,22 +210,16 @@ class ResultsStore:
     # --- writing -------------------------------------------------------------------------------
     def write(self, key: str, columns: dict, grid_keys=()) -> Path:
         """Write one run's rows atomically (temp file in the same directory, fsync, os.replace)."""
+        import io
+
+        from northbench.scenarios.atomic import atomic_write_bytes
+
         table = _arrow_table(columns, grid_keys)
         self.dir.mkdir(parents=True, exist_ok=True)
         final = self.path(key)
-        tmp = self.dir / f".{key}.{os.getpid()}.tmp"
-        try:
-            with open(tmp, "wb") as f:
-                pq.write_table(table, f, compression="zstd")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            try:
-                tmp.unlink()
-            except OSError:
-                pass
-            raise
+        buf = io.BytesIO()
+        pq.write_table(table, buf, compression="zstd")
+        atomic_write_bytes(final, buf.getvalue())
         return final
 
     # --- reading -------------------------------------------------------------------------------
@@ -394,7 +408,7 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
     merged += tables
     if not merged:
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = pa.concat_tables(merged, promote_options="permissive").to_pandas()
+    df = _with_provenance(pa.concat_tables(merged, promote_options="permissive").to_pandas())
     return df.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 
@@ -403,7 +417,7 @@ def write_compacted(df: pd.DataFrame, path) -> Path:
     """Write a campaign's rows as one Parquet file, atomically (sorted, zstd, dictionary-encoded)."""
     import io
 
-    from scenarios.logio import atomic_write_bytes
+    from northbench.scenarios.atomic import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -427,7 +441,7 @@ def read_committed(path, keys=None) -> pd.DataFrame:
     except Exception as e:
         warnings.warn(f"{path}: unreadable committed runs skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=2)
         return pd.DataFrame(columns=FIXED_COLUMNS)
-    df = t.to_pandas()
+    df = _with_provenance(t.to_pandas())
     if keys is not None:
         df = df[df["key"].isin(set(keys))]
     return df.reset_index(drop=True)
