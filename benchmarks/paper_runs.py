@@ -1,6 +1,6 @@
 """Cost of one run of each of the paper report's estimator configurations, and of the whole report.
 
-    python benchmarks/paper_runs.py [--against DIR] [--repeat 3] [--skip-fine-spatial]
+    python benchmarks/paper_runs.py [--against DIR [--against-python PY]] [--repeat 3] [--skip-fine-spatial]
 
 One 10-min, 100-Hz random-yaw record (the paper's scenario, σ = 3°/h) per model; each configuration of
 reports/paper.toml aligned at its five evaluation times, best of ``--repeat``. With ``--against DIR``
@@ -58,16 +58,17 @@ print(best)
 """
 
 
-def _time(tree: Path, axes: str, params: dict, repeat: int) -> float:
+def _time(tree: Path, axes: str, params: dict, repeat: int, python: str = sys.executable) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     namespaced = "1" if (tree / "northbench" / "__init__.py").is_file() else "0"
-    r = subprocess.run([sys.executable, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced], cwd=tree, env=env, capture_output=True, text=True, check=True)
+    r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced], cwd=tree, env=env, capture_output=True, text=True, check=True)
     return float(r.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", type=Path)
+    p.add_argument("--against-python", default=sys.executable, help="the interpreter of the other tree's environment (its own installed entry points)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--skip-fine-spatial", action="store_true", help="leave out spatial-0.1s-exact (~20 s a run)")
     a = p.parse_args(argv)
@@ -80,7 +81,7 @@ def main(argv=None) -> int:
             continue
         t = {}
         for name, tree in trees:  # alternately, per configuration
-            t[name] = _time(tree, axes, params, a.repeat)
+            t[name] = _time(tree, axes, params, a.repeat, a.against_python if name == "against" else sys.executable)
             total[name] += t[name] * runs
             total500[name] += t[name] * AT_500.get(label, runs)
         row = f"{label:<20}" + "".join(f"{t[n]:>10.3f} s" for n, _ in trees)

@@ -1,6 +1,6 @@
 """Start-up cost of the command line, whole process: `northbench --help`, `list estimators`, `align`.
 
-    python benchmarks/startup.py [--against DIR] [--repeat 5] [--log LOG.csv]
+    python benchmarks/startup.py [--against DIR [--against-python PY]] [--repeat 5] [--log LOG.csv]
 
 Each command is timed as a fresh interpreter (``python -m northbench ...``), best of ``--repeat``. With
 ``--against DIR`` (another checkout, e.g. a worktree of an earlier commit) the two trees are timed
@@ -21,17 +21,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _time(tree: Path, args: list[str]) -> float:
+def _time(tree: Path, args: list[str], python: str = sys.executable) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     module = "northbench" if (tree / "northbench" / "__main__.py").is_file() else "compare.cli"  # trees before 0.2.0
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", module, *args], cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    subprocess.run([python, "-m", module, *args], cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
     return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", type=Path)
+    p.add_argument("--against-python", default=sys.executable, help="the interpreter of the other tree's environment (its own installed entry points)")
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--log", type=Path)
     a = p.parse_args(argv)
@@ -51,7 +52,7 @@ def main(argv=None) -> int:
             best = {name: float("inf") for name, _ in trees}
             for _ in range(a.repeat):
                 for name, tree in trees:  # alternately
-                    best[name] = min(best[name], _time(tree, args))
+                    best[name] = min(best[name], _time(tree, args, a.against_python if name == "against" else sys.executable))
             row = f"{label:<18}" + "".join(f"{best[n]:>12.3f} s" for n, _ in trees)
             if a.against:
                 row += f"   {best['this tree'] / best['against']:>8.2f}x"
