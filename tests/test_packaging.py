@@ -120,3 +120,28 @@ def test_the_wheel_installs_into_a_fresh_venv_and_the_main_job_runs_from_an_empt
     index = empty / "reports" / "summary-quick" / "index.md"
     assert index.is_file()
     assert f"northbench {northbench.__version__}" in index.read_text(encoding="utf-8")
+
+
+def test_a_users_own_specs_are_found_first_and_list_says_whose(tmp_path):
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports" / "summary.toml").write_text((ROOT / "reports" / "summary.toml").read_text(encoding="utf-8").replace('title = "', 'title = "Mine: ', 1), encoding="utf-8")
+    (tmp_path / "reports" / "mine.toml").write_text((ROOT / "reports" / "smoke.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-m", "northbench", "list", "all"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = {line.split()[0]: line.split()[1] for line in r.stdout.splitlines() if line.startswith("  ") and len(line.split()) == 3 and line.split()[1] in ("yours", "built-in")}
+    assert rows["summary"] == "yours" and rows["mine"] == "yours"  # the user's summary hides the built-in one
+    assert rows["paper"] == "built-in" and rows["smoke"] == "built-in"
+    reports = r.stdout.split("reports (")[1].split("campaigns (")[0]
+    campaigns = r.stdout.split("campaigns (")[1]
+    assert "mine" in campaigns and "mine" not in reports and "paper" in reports and "paper" not in campaigns
+    from northbench.compare import specs
+
+    cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        assert specs.find("summary").path == tmp_path / "reports" / "summary.toml"
+        assert specs.find("paper").origin == "built-in"
+        assert specs.find("nosuch") is None
+    finally:
+        os.chdir(cwd)
