@@ -3,7 +3,6 @@ the Jacobian's own JᵀJ and Jᵀr; its Levenberg–Marquardt minimum is a stati
 
 import numpy as np
 import pytest
-
 from northbench.estimators.base import Problem
 from northbench.estimators.planar import PlanarProblem
 from northbench.scenarios import ScenarioSpec, generate
@@ -38,7 +37,7 @@ def test_the_minimum_is_stationary(record):
     rec, truth = record
     pp = PlanarProblem(Problem(rec, truth.latitude, truth.sensor.prior(), np.array([120.0]), "planar"), "exact", 1.0)
     K = pp.bins.K
-    x, cost = min((pp.solve(pp.initial(p, K), K) for p in np.linspace(-np.pi, np.pi, 4, endpoint=False)), key=lambda r: r[1])
+    x, _ = min((pp.solve(pp.initial(p, K), K) for p in np.linspace(-np.pi, np.pi, 4, endpoint=False)), key=lambda r: r[1])
     r = pp.residuals(x, K)
     _, g, *_ = pp.normal_equations(x, r, K)
     J = pp.jacobian(x, K)
