@@ -77,7 +77,7 @@ from .document import (  # noqa: F401 (re-exported: renderers import fmt and pct
     markdown_document,
     pct,
 )
-from .report_spec import ROOT, SIZES, ReportError, ReportSpec, load_spec, spec_kinds, spec_path  # noqa: F401 (re-exported)
+from .report_spec import SIZES, ReportError, ReportSpec, load_spec, spec_path  # noqa: F401 (re-exported)
 from .store import write_compacted
 
 def _publish(stage: Path, out: Path, files: list[str]):

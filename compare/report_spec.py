@@ -17,7 +17,6 @@ _SPEC_TOP = ("report", "options", "estimator", "campaigns")
 _REPORT_KEYS = ("kind", "title", "description", "changes")
 _CAMPAIGN_TABLES = ("campaign", "scenario", "grid", "estimator")
 _OVERRIDE_KEYS = ("campaign", "scenario", "grid", "estimators")
-ROOT = Path(__file__).resolve().parent.parent
 
 
 class ReportError(ValueError):
@@ -84,18 +83,6 @@ def spec_path(name) -> Path:
     if s is None:
         raise ReportError(f"{name}: no such report (looked for {looked_in(str(name))}; `northbench list reports` lists them)")
     return s.path
-
-
-def spec_kinds(root) -> dict[str, str]:
-    """name → "report" or "campaign" for the specs ``root/*.toml`` (a report has a [report] table)."""
-    out = {}
-    for p in sorted(Path(root).glob("*.toml")):
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-            continue
-        out[p.stem] = "report" if "report" in data else "campaign" if "campaign" in data or "estimator" in data else "unknown"
-    return out
 
 
 def load_spec(name) -> ReportSpec:

@@ -37,10 +37,6 @@ class Spec:
     kind: str  # "report", "campaign" or "unknown"
     origin: str  # "yours" or "built-in"
 
-    @property
-    def builtin(self) -> bool:
-        return self.origin == "built-in"
-
 
 def _kind(p: Path) -> str:
     try:
