@@ -13,9 +13,9 @@ it:
 A module's fingerprint is the SHA-256 of its abstract syntax tree with docstrings removed: editing a
 constant or a line of code changes it, editing a comment, a docstring or the layout does not (rows made
 by provably unchanged code are kept). Modules are named without the ``northbench.`` prefix, in the
-hash and in the imports it follows: the same code under another package name is the same code. Imports are followed statically through the whole module
-(function-level imports included), restricted to the packages named above; ``NEUTRAL`` modules are
-left out.
+hash and in the imports it follows: the same code under another package name is the same code.
+Imports are followed statically through the whole module (function-level imports included),
+restricted to the packages named above; ``NEUTRAL`` modules are left out.
 """
 
 from __future__ import annotations
