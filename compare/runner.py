@@ -295,7 +295,9 @@ def run_campaign(
         return local
     import pandas as pd
 
-    both = pd.concat([kept[kept["key"].isin(from_commit)], local], ignore_index=True)
+    served = kept[kept["key"].isin(from_commit)]
+    # an empty local frame has no grid columns: concatenating it would turn integer grid values into floats
+    both = pd.concat([served, local], ignore_index=True) if len(local) else served
     return both.sort_values(["campaign", "point", "estimator", "seed_index", "t_s"], kind="stable").reset_index(drop=True)
 
 

@@ -366,3 +366,21 @@ def test_a_row_does_not_depend_on_the_other_tasks_of_its_unit(tmp_path):
             if col in ("wall_time_s", "real_time_factor"):
                 continue
             assert np.array_equal(np.asarray(v), np.asarray(rows[k][col])) or pd.Series(v).equals(pd.Series(rows[k][col])), (t.estimator.label, col)
+
+
+def test_rows_served_from_committed_runs_alone_keep_their_column_types(tmp_path):
+    """A render on a fresh clone serves every row from the committed runs; those rows must come back
+    as they were committed (an integer grid stays integer, an all-NaN float column stays float), so
+    that re-committing them changes nothing."""
+    from northbench.compare.store import read_committed, write_compacted
+
+    camp = {"campaign": {"name": "types", "runs": 2, "seed": 3}, "scenario": {"motion": "static", "duration_s": 20}, "grid": {"tilt_deg": [0, 2]}, "estimator": [{"name": "coarse"}]}
+    made = run_campaign(camp, executor="serial", results=tmp_path / "a", progress=False)
+    assert made["tilt_deg"].dtype.kind == "i"
+    committed = write_compacted(made, tmp_path / "runs" / "types.parquet")
+    st = RunStats()
+    served = run_campaign(camp, executor="serial", results=tmp_path / "empty", progress=False, stats=st, committed=committed)
+    assert st.computed == 0 and st.committed == 4
+    assert served["tilt_deg"].dtype.kind == "i"
+    assert served["crlb_initial_heading_aided_deg"].dtype.kind == "f"
+    assert dict(served.dtypes) == dict(read_committed(committed).dtypes)
