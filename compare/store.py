@@ -154,7 +154,7 @@ PROVENANCE_COLUMNS = [("suite_version", pa.string())]
 LEGACY_VERSION = "0.1.0"
 FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS + PROVENANCE_COLUMNS]
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
-NOT_REPRODUCED = TIMING_COLUMNS + ("suite_version",)  # columns a recomputation need not reproduce
+NOT_REPRODUCED = TIMING_COLUMNS + tuple(c for c, _ in PROVENANCE_COLUMNS)  # columns a recomputation need not reproduce
 
 
 class StoreWarning(UserWarning):
