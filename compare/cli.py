@@ -126,6 +126,12 @@ def _read_toml(path) -> dict:
 
 # ---------------------------------------------------------------------------------------------------
 def cmd_align(a) -> int:
+    if (a.log is None) == (a.follow is None):
+        raise CLIError("align: give a log file, or --follow SOURCE for a live stream, not both" if a.log else "align: expected a log file, or --follow SOURCE ('-' for stdin)")
+    if a.follow is not None:
+        from .cli_follow import follow_command
+
+        return follow_command(a)
     from .cli_align import align_command
 
     return align_command(a)
@@ -250,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     al = sub.add_parser("align", help="align (find heading) on an IMU log")
-    al.add_argument("log", help="IMU log (.csv or .parquet): time, gyro_x..z (rad/s), accel_x..z (m/s^2)")
+    al.add_argument("log", nargs="?", help="IMU log (.csv or .parquet): time, gyro_x..z (rad/s), accel_x..z (m/s^2)")
     al.add_argument("--latitude", required=True, type=_float_in(-90, 90, "a latitude in degrees"), help="latitude, deg")
     al.add_argument("--estimator", help="estimator name (northbench list estimators); default isam2")
     al.add_argument("--bin", type=_float_in(0.01, 60, "a bin length in seconds"), help="preintegral bin length, s")
@@ -265,6 +271,13 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("--gyro-bias-sigma", type=_float_in(0, 1e6, "a bias sigma in deg/h"), help=f"gyro turn-on bias prior 1-sigma, deg/h (default {DEFAULT_GYRO_BIAS_PRIOR_DEG_H:g})")
     al.add_argument("--noise", help="noise file (TOML, from northbench noise) for the noise model")
     al.add_argument("--json", action="store_true", help="print one JSON object")
+    lv = al.add_argument_group("live (--follow)")
+    lv.add_argument("--follow", metavar="SOURCE", help="align live on a CSV stream: '-' (stdin) or a file still being written (tailed)")
+    lv.add_argument("--every", type=_float_in(0.01, 86400, "an interval in seconds"), default=10.0, help="seconds of data between status lines (default 10)")
+    lv.add_argument("--until-sigma", type=_float_in(0, 180, "a heading 1-sigma in degrees"), metavar="DEG", help="stop and print the final JSON as soon as the heading 1-sigma reaches DEG")
+    lv.add_argument("--json-lines", action="store_true", help="one JSON object per update (the keys of --json; time_s the data time)")
+    lv.add_argument("--warmup", type=_float_in(1, 3600, "a warm-up length in seconds"), default=10.0, help="seconds of data checked as a whole before the first update (units, frame, noise; default 10)")
+    lv.add_argument("--idle", type=_float_in(0.01, 86400, "a time in seconds"), help="with a followed file: stop after this many seconds without new data (default: follow until interrupted)")
     al.set_defaults(func=cmd_align)
 
     from .noise_cli import add_parsers
