@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -141,22 +142,9 @@ def read_log(
         what = "a directory" if os.path.isdir(spath) else "not a regular file"
         raise _fail(spath, f"{what}, not a regular file; expected an IMU log (.csv, .parquet or .pq)")
     fmt = log_format(spath)
-    frame_explicit = frame is not None
-    fname, perm, signs = _frame(spath, "FRD" if frame is None else frame)
-    units = gyro_units.strip().lower() if isinstance(gyro_units, str) else gyro_units
-    if units not in _GYRO_UNITS:
-        raise _fail(spath, f"unknown gyro_units {gyro_units!r}; expected 'rad/s' or 'deg/s'")
-    tunits = time_units.strip().lower() if isinstance(time_units, str) else time_units
-    if tunits is not None and tunits not in plaus.TIME_UNITS:
-        raise _fail(spath, f"unknown time units {time_units!r}; expected one of s, ms, us, ns")
-    tscale = plaus.TIME_UNITS[tunits] if tunits is not None else 1.0
-
-    def warn(msg: str) -> None:
-        line = _one_line(f"{spath}: {msg}")
-        if on_warning is None:
-            warnings.warn(line, LogWarning, stacklevel=3)
-        else:
-            on_warning(line)
+    opts = _options(spath, frame=frame, increments=increments, gyro_units=gyro_units, time_units=time_units, allow_long=allow_long)
+    tunits, tscale = opts.tunits, opts.tscale
+    warn = _warner(spath, on_warning, stacklevel=4)
 
     # a multi-gigabyte file with a wrong time unit or days of data is refused from its first and last
     # rows, before it is parsed
@@ -168,7 +156,76 @@ def read_log(
                 raise _fail(spath, f.message)
 
     names, get, n = _read_table(spath, fmt)
+    return _check_table(spath, names, get, n, opts, warn, fmt)
 
+
+@dataclass(frozen=True)
+class _Options:
+    """The reading options of ``read_log``, checked: frame map, gyro and time units."""
+
+    frame: str  # FRD, RFU or FLU
+    perm: tuple[int, int, int]
+    signs: np.ndarray
+    frame_explicit: bool
+    increments: bool
+    units: str  # gyro units, "rad/s" or "deg/s"
+    tunits: str | None
+    tscale: float  # seconds per unit of the time column
+    allow_long: bool
+
+
+def _options(spath, *, frame, increments, gyro_units, time_units, allow_long) -> _Options:
+    """The options checked (LogError naming ``spath`` for an unknown frame or unit)."""
+    frame_explicit = frame is not None
+    fname, perm, signs = _frame(spath, "FRD" if frame is None else frame)
+    units = gyro_units.strip().lower() if isinstance(gyro_units, str) else gyro_units
+    if units not in _GYRO_UNITS:
+        raise _fail(spath, f"unknown gyro_units {gyro_units!r}; expected 'rad/s' or 'deg/s'")
+    tunits = time_units.strip().lower() if isinstance(time_units, str) else time_units
+    if tunits is not None and tunits not in plaus.TIME_UNITS:
+        raise _fail(spath, f"unknown time units {time_units!r}; expected one of s, ms, us, ns")
+    tscale = plaus.TIME_UNITS[tunits] if tunits is not None else 1.0
+    return _Options(fname, perm, signs, frame_explicit, bool(increments), units, tunits, tscale, bool(allow_long))
+
+
+def _warner(spath, on_warning, stacklevel: int) -> Callable[[str], None]:
+    """The warning callback: ``on_warning`` with the one-line message prefixed by ``spath``, or
+    ``warnings.warn`` (LogWarning) pointing ``stacklevel`` frames up from itself."""
+
+    def warn(msg: str) -> None:
+        line = _one_line(f"{spath}: {msg}")
+        if on_warning is None:
+            warnings.warn(line, LogWarning, stacklevel=stacklevel)
+        else:
+            on_warning(line)
+
+    return warn
+
+
+def _rates_frd(gyro, accel, gyro_axes, accel_axes, per, opts: _Options):
+    """The file's sensor columns (file frame, file units) → mean rates in rad/s and m/s², FRD:
+    divided by the periods ``per`` (n,) when they are increments, deg/s converted, axes mapped.
+    Returns (gyro, accel, gyro_axes, accel_axes). Elementwise: a slice of the rows gives the same
+    bits as the whole."""
+    with np.errstate(all="ignore"):
+        if opts.increments:
+            per = np.asarray(per)[:, None]
+            gyro = gyro / per
+            accel = accel / per
+        if opts.units != "rad/s":
+            gyro = gyro * _GYRO_UNITS[opts.units]
+        gyro, gyro_axes = _convert_frame(gyro, gyro_axes, opts.perm, opts.signs)
+        accel, accel_axes = _convert_frame(accel, accel_axes, opts.perm, opts.signs)
+    return gyro, accel, gyro_axes, accel_axes
+
+
+def _check_table(spath, names, get, n, opts: _Options, warn, fmt: str) -> ImuRecord:
+    """The column-level part of ``read_log``, shared with scenarios.logstream (its warm-up window):
+    the parsed table (header ``names``, column getter ``get``, ``n`` rows) checked and converted to
+    an FRD ``ImuRecord``: required columns, numbers, NaN rules, time, units, frame, plausibility
+    (warnings through ``warn``). LogError messages are prefixed by ``spath``."""
+    fname, units, increments = opts.frame, opts.units, opts.increments
+    tunits, tscale, allow_long, frame_explicit = opts.tunits, opts.tscale, opts.allow_long, opts.frame_explicit
     missing = [c for c in COLUMNS if c not in names]
     if missing:
         hint = ""
@@ -277,16 +334,8 @@ def read_log(
     raw_accel = accel
 
     # ---- to mean rates, rad/s, FRD
+    gyro, accel, gyro_axes, accel_axes = _rates_frd(gyro, accel, gyro_axes, accel_axes, _periods(time) if increments else None, opts)
     with np.errstate(all="ignore"):
-        if increments:
-            per = _periods(time)[:, None]
-            gyro = gyro / per
-            accel = accel / per
-        if units != "rad/s":
-            gyro = gyro * _GYRO_UNITS[units]
-        gyro, gyro_axes = _convert_frame(gyro, gyro_axes, perm, signs)
-        accel, accel_axes = _convert_frame(accel, accel_axes, perm, signs)
-
         # ---- plausibility of units
         acc_cols = ", ".join(ACCEL_COLUMNS)
         fmed = float("nan")

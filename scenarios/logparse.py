@@ -6,6 +6,7 @@ or days of data are refused before the whole file is parsed.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import warnings
@@ -28,14 +29,19 @@ def _exc(e: BaseException) -> str:
     return f"{type(e).__name__}: {text[:200] + '…' if len(text) > 200 else text}"
 
 
-def _read_table(path, fmt: str) -> tuple[list[str], Callable[[str], pd.Series], int]:
+def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], Callable[[str], pd.Series], int]:
     """Parse the file; return (header names, column getter, number of rows). Any parser failure is
-    a LogError."""
+    a LogError. ``data``: the CSV text itself (the warm-up window of scenarios.logstream), parsed
+    exactly as a file holding it would be; ``path`` then only names it in messages."""
     what = "CSV" if fmt == "csv" else "Parquet"
+
+    def src():
+        return path if data is None else io.BytesIO(data)
+
     try:
         if fmt == "csv":
             try:
-                head = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, na_filter=False)
+                head = pd.read_csv(src(), header=None, nrows=1, dtype=str, keep_default_na=False, na_filter=False)
             except pd.errors.EmptyDataError:
                 raise _fail(path, "empty file, no samples; expected a header line and at least 2 data rows") from None
             raw = [str(c) for c in head.iloc[0].tolist()] if len(head) else []
@@ -46,7 +52,7 @@ def _read_table(path, fmt: str) -> tuple[list[str], Callable[[str], pd.Series], 
             with warnings.catch_warnings():
                 # rows with more fields than the header: refuse rather than drop data or shift columns
                 warnings.simplefilter("error", pd.errors.ParserWarning)
-                df = pd.read_csv(path, header=0, index_col=False, low_memory=False, **_CSV_FLOAT_KW)
+                df = pd.read_csv(src(), header=0, index_col=False, low_memory=False, **_CSV_FLOAT_KW)
             index = {s: i for i, s in enumerate(names)}
             if len(df.columns) != len(names):  # pragma: no cover - defensive
                 raise _fail(path, f"header has {len(names)} fields but {len(df.columns)} columns were parsed; expected a rectangular table")
