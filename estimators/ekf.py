@@ -29,9 +29,12 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, rts_smoother
 
+from northbench.scenarios.units import wrap_angle
+
 from . import params as P
-from .base import Estimate, EstimateBuilder, Estimator, Problem
+from .base import Estimate, EstimateBuilder, Estimator, Problem, resolve_model
 from .filter_models import (
+    Bank,
     PlanarModel,
     SpatialModel,
     check_params,
@@ -43,6 +46,7 @@ from .filter_models import (
     run_bank,
     symmetrise,
 )
+from .streaming import BinStream, Follower, Snapshot
 
 
 HEADING_HYPOTHESES = 8  # Gaussian-sum components for a wide initial-heading prior (see filter_models.run_bank)
@@ -52,7 +56,8 @@ def build_model(est, problem: Problem):
     check_params(est.compensation, est.bin_s, est.process_noise_scale)
     psi0, s0 = resolve_initial_heading(est.initial_heading_deg, est.initial_heading_sigma_deg)
     cls = PlanarModel if problem.model == "planar" else SpatialModel
-    return cls(problem, est.compensation, float(est.bin_s), psi0, s0, float(est.process_noise_scale))
+    bins = cls.preintegrate(problem.record, problem.sensor, float(est.bin_s), problem.latitude)
+    return cls(bins, problem.latitude, problem.sensor, est.compensation, psi0, s0, float(est.process_noise_scale))
 
 
 class _Store:
@@ -89,7 +94,7 @@ class EKFStep:
 
     def step(self, k: int) -> float:
         """Levelling (or horizontal-gyro) update at node k, then the preintegral of bin k; returns log p(innovation)."""
-        model, kf, nom, n, m = self.model, self.kf, self.nom, self.model.n, self.model.n_core
+        model, kf, nom, m = self.model, self.kf, self.nom, self.model.n_core
         z, h, H, Rm = model.measurement(nom, k)
         P_before = kf.P  # filterpy assigns new arrays: the old P survives the update
         kf.update(z, HJacobian=lambda x, H=H: H, Hx=lambda x, h=h, H=H: h + H @ x, R=Rm, residual=model.residual_z)
@@ -200,10 +205,59 @@ class _FilterBase(Estimator):
         out = EstimateBuilder(problem.eval_times, self._info(problem))
         mdl = build_model(self, problem)
         hyps = heading_hypotheses_for(self, mdl)
-        ek = eval_nodes(mdl.bins.node_time, problem.eval_times)
+        ek = eval_nodes(mdl.bins.node_time, problem.eval_times)  # (a batch model holds every bin: k0 = 0)
         info = run_bank(mdl, hyps, new_step, component_report, ek, out.add)
         out.info.update(info)
         return out.build()
+
+    def _stepping(self):
+        """(new_step(model, ψ, σ) → a filter, component_report(filter, k)) of this filter."""
+        raise NotImplementedError
+
+    def follower(self, latitude: float, sensor, first):
+        """The filter on a stream opening with ``first`` (see estimators.streaming)."""
+        return FilterFollower(self, latitude, sensor, first)
+
+
+class FilterFollower(Follower):
+    """A filter bank run as the bins arrive: ``Bank.advance`` over models that hold only the bins not yet run."""
+
+    def __init__(self, est: _FilterBase, latitude: float, sensor, first):
+        super().__init__(est)
+        check_params(est.compensation, est.bin_s, est.process_noise_scale)
+        self.latitude, self.sensor = latitude, sensor
+        self.cls = PlanarModel if resolve_model(first, est.model) == "planar" else SpatialModel
+        self.new_step, self.component_report = est._stepping()
+        self.stream = BinStream(first, float(est.bin_s))
+        self.bank = None
+        self._advance()
+
+    def _preintegrate(self, record):
+        return self.cls.preintegrate(record, self.sensor, float(self.estimator.bin_s), self.latitude)
+
+    def _advance(self):
+        bins = self.stream.take(self._preintegrate)
+        if bins is None:
+            return
+        est = self.estimator
+        if self.bank is None:
+            psi0, s0 = resolve_initial_heading(est.initial_heading_deg, est.initial_heading_sigma_deg)
+            mdl = self.cls(bins, self.latitude, self.sensor, est.compensation, psi0, s0, float(est.process_noise_scale))
+            self.bank = Bank(mdl, heading_hypotheses_for(est, mdl), self.new_step, self.component_report)
+        else:
+            self.bank.model.set_bins(bins, self.bank.model.K)
+        self.bank.advance(self.bank.model.K)
+
+    def _push(self, chunk):
+        self.stream.push(chunk)
+        self._advance()
+
+    def _snapshot(self):
+        if self.bank is None or self.bank.k < 1:
+            return None
+        h, s, h0, s0, b, bs = self.bank.report()
+        return Snapshot(self.bank.model.node_time(self.bank.k), float(wrap_angle(h)), s, float(wrap_angle(h0)), s0,
+                        np.asarray(b, dtype=float), np.asarray(bs, dtype=float), self.bank.summary())
 
 
 def heading_hypotheses_for(est, mdl):
@@ -218,14 +272,18 @@ class EKF(_FilterBase):
     online = True
     summary = "error-state EKF (filterpy) on SO(3) over preintegral bins: levelling with accel bias, gyro bias, cloned initial attitude"
 
+    def _stepping(self):
+        return (lambda mdl, psi, sig: EKFStep(mdl, psi, sig)), (lambda st, k: st.report(k))
+
     def _align(self, problem: Problem) -> Estimate:
-        return self._run(problem, lambda mdl, psi, sig: EKFStep(mdl, psi, sig), lambda st, k: st.report(k))
+        return self._run(problem, *self._stepping())
 
 
 class EKFRTS(_FilterBase):
     name = "ekf-rts"
     online = False
     summary = "EKF forward pass then filterpy's RTS smoother over the stored error states: smoothing linearised once"
+    follower = None  # the RTS pass runs over the whole prefix at every answer: batch only
 
     def _align(self, problem: Problem) -> Estimate:
         def report(st, k):

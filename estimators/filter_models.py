@@ -49,7 +49,6 @@ import numpy as np
 from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
 from northbench.scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
 
-from .base import Problem
 from .preintegration import Bins, preintegrate
 
 COMPENSATIONS = ("exact", "zeroth")
@@ -328,51 +327,76 @@ PRUNE_WEIGHT = 1e-6  # relative weight below which a heading hypothesis is dropp
 MERGE_EVERY = 5  # bins between merging tests
 
 
-def run_bank(model, hyps, new_step, component_report, eval_k, add) -> dict:
+class Bank:
     """Gaussian-sum filter over initial-heading hypotheses (a bank of filters weighted by the likelihood of
     their innovations), collapsing to a single filter as soon as the data decide.
 
     A single filter started from an unknown heading (σ ≈ 104°) linearises its first updates at headings
-    the noise throws tens of degrees off, and bakes that in (measured over 50 tactical runs: initial
-    heading RMS 2.2× the bound on a carousel, 10.5× on random yaw, NEES 4.9 and 110; with 8 hypotheses
-    0.93× and 1.10×, NEES 0.86 and 1.20). Components of σ = π/count (22.5° for 8) keep every
-    linearisation within reach of the truth for the component nearest it; components whose innovations
-    disagree lose weight and are pruned below PRUNE_WEIGHT, and components that converge to the same
-    initial and current heading (within their 1σ) merge (the heavier is kept, weights add). The report
-    is the moment-matched mixture, so σ includes the spread between surviving hypotheses.
+    the noise throws tens of degrees off, and bakes that in.
+    Components of σ = π/count (22.5° for 8) keep every linearisation within reach of the truth for the
+    component nearest it; components whose innovations disagree lose weight and are pruned below
+    PRUNE_WEIGHT, and components that converge to the same initial and current heading (within their
+    1σ) merge (the heavier is kept, weights add). The report is the moment-matched mixture, so σ
+    includes the spread between surviving hypotheses.
 
     new_step(model, ψ, σ) → a filter with ``step(k) → log-likelihood``, ``headings()``;
     component_report(filter, k) → (heading, σ, initial heading, σ, bias, bias σ).
+    ``advance(k_end)`` runs the bins up to node k_end (a stream calls it as bins arrive, a batch run
+    once per evaluation time); ``report()`` is the mixture at the last node run.
     """
-    comps = [[new_step(model, psi, sig), float(lw)] for psi, sig, lw in hyps]
-    info = {"heading_hypotheses": len(comps), "hypotheses_left": len(comps), "single_hypothesis_after_s": 0.0 if len(comps) == 1 else None}
-    t0 = float(model.bins.node_time[0])
-    ei = 0
-    if len(comps) == 1:
-        comps[0][0].want_ll = False
-    for k in range(model.K):
-        for c in comps:
-            ll = c[0].step(k)
-            c[1] += ll if np.isfinite(ll) else -1e6
-        if len(comps) > 1:
-            mx = max(c[1] for c in comps)
+
+    def __init__(self, model, hyps, new_step, component_report):
+        self.model = model
+        self.component_report = component_report
+        self.comps = [[new_step(model, psi, sig), float(lw)] for psi, sig, lw in hyps]
+        n = len(self.comps)
+        self.info = {"heading_hypotheses": n, "hypotheses_left": n, "single_hypothesis_after_s": 0.0 if n == 1 else None}
+        self.t0 = float(model.node_time(0))
+        self.k = 0  # next bin to run
+        if n == 1:
+            self.comps[0][0].want_ll = False
+
+    def advance(self, k_end: int) -> None:
+        model = self.model
+        for k in range(self.k, k_end):
+            comps = self.comps
             for c in comps:
-                c[1] -= mx
-            comps = [c for c in comps if c[1] > np.log(PRUNE_WEIGHT)]
-            if len(comps) > 1 and k % MERGE_EVERY == MERGE_EVERY - 1:
-                comps = _merge(comps)
-            if len(comps) == 1:
-                info["single_hypothesis_after_s"] = float(model.bins.node_time[k + 1]) - t0
-                comps[0][0].want_ll = False
-        while ei < eval_k.size and eval_k[ei] == k + 1:
-            rows = [component_report(c[0], k + 1) for c in comps]
-            add(*mixture_report(rows, [c[1] for c in comps]))
-            ei += 1
-    info["hypotheses_left"] = len(comps)
-    best = max(comps, key=lambda c: c[1])[0]
-    # whitened residuals of the most likely filter: mean NIS per measurement dimension (1 when consistent)
-    info["nis_per_dof"] = float(best.nis / best.nis_dof) if getattr(best, "nis_dof", 0) else None
-    return info
+                ll = c[0].step(k)
+                c[1] += ll if np.isfinite(ll) else -1e6
+            if len(comps) > 1:
+                mx = max(c[1] for c in comps)
+                for c in comps:
+                    c[1] -= mx
+                comps = [c for c in comps if c[1] > np.log(PRUNE_WEIGHT)]
+                if len(comps) > 1 and k % MERGE_EVERY == MERGE_EVERY - 1:
+                    comps = _merge(comps)
+                if len(comps) == 1:
+                    self.info["single_hypothesis_after_s"] = model.node_time(k + 1) - self.t0
+                    comps[0][0].want_ll = False
+                self.comps = comps
+        self.k = max(self.k, k_end)
+
+    def report(self):
+        """(heading, σ, initial heading, σ, bias, bias σ) of the mixture at node ``self.k``."""
+        rows = [self.component_report(c[0], self.k) for c in self.comps]
+        return mixture_report(rows, [c[1] for c in self.comps])
+
+    def summary(self) -> dict:
+        info = dict(self.info, hypotheses_left=len(self.comps))
+        best = max(self.comps, key=lambda c: c[1])[0]
+        # whitened residuals of the most likely filter: mean NIS per measurement dimension (1 when consistent)
+        info["nis_per_dof"] = float(best.nis / best.nis_dof) if getattr(best, "nis_dof", 0) else None
+        return info
+
+
+def run_bank(model, hyps, new_step, component_report, eval_k, add) -> dict:
+    """The ``Bank`` over all of ``model``'s bins, reporting (``add``) at the nodes ``eval_k``; returns its summary."""
+    bank = Bank(model, hyps, new_step, component_report)
+    for k in eval_k:
+        bank.advance(int(k))
+        add(*bank.report())
+    bank.advance(model.K)
+    return bank.summary()
 
 
 def _merge(comps):
@@ -423,16 +447,11 @@ class SpatialModel:
     n_core = 9  # without the clone
     PHI, BG, BA, PHI0 = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 
-    def __init__(self, problem: Problem, compensation: str, bin_s: float, psi0: float, sigma0: float, process_noise_scale: float = 1.0):
-        rec, lat, s = problem.record, problem.latitude, problem.sensor
+    def __init__(self, bins: Bins, latitude: float, sensor, compensation: str, psi0: float, sigma0: float, process_noise_scale: float = 1.0):
+        s = sensor
         self.compensation = compensation
-        N = np.asarray(s.gyro.noise_density, dtype=float)
-        vrw = np.asarray(s.accel.noise_density, dtype=float)
-        b = preintegrate(rec, bin_s, gyro_noise_density=N, accel_noise_density=vrw)
-        self.bins: Bins = b
-        self.K = b.K
-        self.omega = earth_rate_ned(lat)
-        self.t0 = float(b.node_time[0])
+        self.omega = earth_rate_ned(latitude)
+        self.t0 = float(bins.node_time[0])
         self.psi0, self.sigma0 = psi0, sigma0
         self.q = float(process_noise_scale)
         self.sbg = np.maximum(np.asarray(s.gyro.bias_sigma, dtype=float), MIN_GYRO_BIAS_SIGMA)
@@ -440,6 +459,23 @@ class SpatialModel:
         self.d = np.concatenate([np.ones(3), self.sbg, self.sba, np.ones(3)])  # physical = d · scaled
         self.db = self.d[3:9]
         self.walk = np.asarray(s.gyro.bias_walk_psd(), dtype=float)
+        self.I = np.eye(self.n)
+        self.level0 = level_from_specific_force(bins.up[0])  # roll, pitch of the first bin
+        self.set_bins(bins, 0)
+
+    @staticmethod
+    def preintegrate(record, sensor, bin_s: float, latitude: float) -> Bins:
+        """The bins this model runs on, from ``record``."""
+        N = np.asarray(sensor.gyro.noise_density, dtype=float)
+        vrw = np.asarray(sensor.accel.noise_density, dtype=float)
+        return preintegrate(record, bin_s, gyro_noise_density=N, accel_noise_density=vrw)
+
+    def set_bins(self, b: Bins, k0: int):
+        """Run on ``b``, whose node 0 is node ``k0`` of the record (a stream passes the bins it has not
+        stepped yet; indices k stay those of the record)."""
+        self.bins: Bins = b
+        self.k0 = int(k0)
+        self.K = self.k0 + b.K
         # levelling measurements (all bins at once)
         g = b.specific_force
         self.f = b.up * g[:, None]
@@ -450,11 +486,10 @@ class SpatialModel:
         self.Rm = sig**2
         # "up" averaged over bin k in node-k axes (as the smoothers): exact, the inertial-frame up at mid-bin;
         # zeroth (navigation frame), up turned by the Earth over half a bin
-        t_ref = self.t0 if compensation == "exact" else b.node_time[:-1]
+        t_ref = self.t0 if self.compensation == "exact" else b.node_time[:-1]
         self.up_ref = -so3_exp(np.outer(b.t_mid - t_ref, self.omega))[:, :, 2]
         # fixed pieces of F, H
-        self.I = np.eye(self.n)
-        self.F_zeroth = so3_exp(-self.omega * b.dt[:, None]) if compensation == "zeroth" else None
+        self.F_zeroth = so3_exp(-self.omega * b.dt[:, None]) if self.compensation == "zeroth" else None
         # a body-fixed accelerometer bias, averaged in the bin-start frame like the specific force:
         # (1/Δt)∫ΔR(τ)dτ·b_a = Mᵀ/Δt·b_a (not b_a: the body turns during the bin)
         self.A = np.swapaxes(b.M, 1, 2) / b.dt[:, None, None]
@@ -473,11 +508,14 @@ class SpatialModel:
         self.covq = (b.cov + MIN_ANGLE_NOISE * np.eye(3)) * self.q  # attitude noise (ΔR tangent), inflated
         self.Qwalk = (np.diag(self.walk / self.sbg**2)[None] * (b.dt * self.q)[:, None, None]) if np.any(self.walk > 0) else None
 
+    def node_time(self, k: int) -> float:
+        return float(self.bins.node_time[k - self.k0])
+
     # -- initial state
     def initial(self, psi0=None, sigma0=None):
         psi0 = self.psi0 if psi0 is None else psi0
         sigma0 = self.sigma0 if sigma0 is None else sigma0
-        roll, pitch = level_from_specific_force(self.bins.up[0])
+        roll, pitch = self.level0
         C0 = quat_to_matrix(quat_from_euler_zyx(roll, pitch, psi0))
         nom = Nominal(C0.copy(), np.zeros(6), C0.copy())
         P = np.zeros((self.n, self.n))
@@ -493,40 +531,39 @@ class SpatialModel:
     # -- propagation over bin k (updates the nominal in place); F, Q in scaled units
     def delta_R(self, k, bg):
         b = self.bins
-        return b.dR[k] @ exp1(b.J[k] @ (bg - b.bias_hat))
+        return b.dR[k - self.k0] @ exp1(b.J[k - self.k0] @ (bg - b.bias_hat))
 
     def propagate_nominal(self, nom: Nominal, k: int):
         dR = self.delta_R(k, nom.bg)
         if self.compensation == "exact":
             nom.R = nom.R @ dR
         else:
-            c = so3_log(dR) - self.bins.dt[k] * (nom.R.T @ self.omega)
+            c = so3_log(dR) - self.bins.dt[k - self.k0] * (nom.R.T @ self.omega)
             nom.R = nom.R @ exp1(c)
         return nom
 
     def propagate(self, nom: Nominal, k: int):
-        b = self.bins
         self.propagate_nominal(nom, k)
         Rp = nom.R
         F = self.I.copy()
         if self.F_zeroth is not None:
-            F[0:3, 0:3] = self.F_zeroth[k]
-        F[0:3, 3:6] = Rp @ self.JS[k]
+            F[0:3, 0:3] = self.F_zeroth[k - self.k0]
+        F[0:3, 3:6] = Rp @ self.JS[k - self.k0]
         Q = np.zeros((self.n, self.n))
-        Q[0:3, 0:3] = Rp @ self.covq[k] @ Rp.T
+        Q[0:3, 0:3] = Rp @ self.covq[k - self.k0] @ Rp.T
         if self.Qwalk is not None:
-            Q[3:6, 3:6] = self.Qwalk[k]
+            Q[3:6, 3:6] = self.Qwalk[k - self.k0]
         return F, Q
 
     # -- levelling measurement at node k
     def measurement(self, nom: Nominal, k: int):
-        PRt = self.Pk[k] @ nom.R.T
-        h = self.g[k] * (PRt @ self.up_ref[k]) + self.PB[k] @ (nom.b - self.b_ref)
+        PRt = self.Pk[k - self.k0] @ nom.R.T
+        h = self.g[k - self.k0] * (PRt @ self.up_ref[k - self.k0]) + self.PB[k - self.k0] @ (nom.b - self.b_ref)
         H = np.empty((2, self.n))
-        H[:, 0:3] = PRt @ self.gU[k]
-        H[:, 3:9] = self.HB[k]
+        H[:, 0:3] = PRt @ self.gU[k - self.k0]
+        H[:, 3:9] = self.HB[k - self.k0]
         H[:, 9:12] = 0.0
-        return self.z[k], h, H, self.Rm2[k]
+        return self.z[k - self.k0], h, H, self.Rm2[k - self.k0]
 
     # -- error injection (scaled δx) and covariance reset Jacobian
     def inject(self, nom: Nominal, dx: np.ndarray):
@@ -549,7 +586,7 @@ class SpatialModel:
     def to_nav(self, k: int, R: np.ndarray) -> np.ndarray:
         """C_nb at node k from a filter attitude."""
         if self.compensation == "exact":
-            return exp1(-self.omega * (self.bins.node_time[k] - self.t0)) @ R
+            return exp1(-self.omega * (self.bins.node_time[k - self.k0] - self.t0)) @ R
         return R
 
     def heading_sigma(self, C_nb, R, Pphi):
@@ -589,15 +626,15 @@ class SpatialModel:
         bg = nom_prev.bg + X[:, 3:6] * self.sbg
         out = X.copy()
         if self.compensation == "exact":
-            Jb_i = (bg - b.bias_hat) @ b.J[k].T
-            Jb = b.J[k] @ (nom_prev.bg - b.bias_hat)
+            Jb_i = (bg - b.bias_hat) @ b.J[k - self.k0].T
+            Jb = b.J[k - self.k0] @ (nom_prev.bg - b.bias_hat)
             w = (Jb_i - Jb) - 0.5 * cross(Jb_i, Jb)
-            v = w @ (nom_prev.R @ b.dR[k]).T
+            v = w @ (nom_prev.R @ b.dR[k - self.k0]).T
             out[:, 0:3] = X[:, 0:3] + jr_inv_apply(X[:, 0:3], v)
             return out
         Ri = so3_exp(X[:, 0:3]) @ nom_prev.R  # (m, 3, 3)
-        dR = b.dR[k] @ so3_exp((bg - b.bias_hat) @ b.J[k].T)
-        c = so3_log(dR) - b.dt[k] * np.einsum("mji,j->mi", Ri, self.omega)
+        dR = b.dR[k - self.k0] @ so3_exp((bg - b.bias_hat) @ b.J[k - self.k0].T)
+        c = so3_log(dR) - b.dt[k - self.k0] * np.einsum("mji,j->mi", Ri, self.omega)
         Rn = Ri @ so3_exp(c)
         out[:, 0:3] = so3_log(Rn @ nom_next.R.T)
         return out
@@ -605,10 +642,10 @@ class SpatialModel:
     def measure_sigmas(self, nom: Nominal, k: int, X: np.ndarray) -> np.ndarray:
         """Levelling predicted for each sigma point: P·(g·(Exp(φ_i)R̂)ᵀu + M̄·b_a,i − dfdb·(b_g,i − b̂))."""
         X = np.atleast_2d(X)
-        p = rotate(-X[:, 0:3], self.up_ref[k]) @ nom.R  # rows: R̂ᵀ·Exp(−φ_i)·u
+        p = rotate(-X[:, 0:3], self.up_ref[k - self.k0]) @ nom.R  # rows: R̂ᵀ·Exp(−φ_i)·u
         ba = nom.ba + X[:, 6:9] * self.sba
         bg = nom.bg - self.bins.bias_hat + X[:, 3:6] * self.sbg
-        return self.g[k] * p @ self.Pk[k].T + ba @ self.PA[k].T - bg @ self.PG[k].T
+        return self.g[k - self.k0] * p @ self.Pk[k - self.k0].T + ba @ self.PA[k - self.k0].T - bg @ self.PG[k - self.k0].T
 
     # -- manifold-aware vector operations on (batched) scaled error states
     @staticmethod
@@ -659,23 +696,37 @@ class PlanarModel:
     n = 4
     n_core = 3  # without the clone
 
-    def __init__(self, problem: Problem, compensation: str, bin_s: float, psi0: float, sigma0: float, process_noise_scale: float = 1.0):
-        rec, lat, s = problem.record, problem.latitude, problem.sensor
+    def __init__(self, bins: Bins, latitude: float, sensor, compensation: str, psi0: float, sigma0: float, process_noise_scale: float = 1.0):
+        s = sensor
         self.compensation = compensation
-        self.Om_h = OMEGA_IE * np.cos(lat)
-        self.Om_v = OMEGA_IE * np.sin(lat)
+        self.Om_h = OMEGA_IE * np.cos(latitude)
+        self.Om_v = OMEGA_IE * np.sin(latitude)
         N = np.asarray(s.gyro.noise_density, dtype=float)
         self.Nx, self.Nz = max(N[0], 1e-15), max(N[2], 1e-15)
         sb = np.maximum(np.asarray(s.gyro.bias_sigma, dtype=float), MIN_GYRO_BIAS_SIGMA)
         self.sbx, self.sbz = sb[0], sb[2]
         self.walk = np.asarray(s.gyro.bias_walk_psd(), dtype=float)[[0, 2]]
-        self.bins = b = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v, planar=True)
-        self.K = b.K
         self.psi0, self.sigma0 = psi0, sigma0
         self.q = float(process_noise_scale)
+        self.I = np.eye(4)
+        self.set_bins(bins, 0)
+
+    @staticmethod
+    def preintegrate(record, sensor, bin_s: float, latitude: float) -> Bins:
+        """The planar bins this model runs on, from ``record`` (Δψ relative to north: Ω·sin L added)."""
+        N = np.asarray(sensor.gyro.noise_density, dtype=float)
+        return preintegrate(record, bin_s, gyro_noise_density=N, yaw_rate_offset=OMEGA_IE * np.sin(latitude), planar=True)
+
+    def set_bins(self, b: Bins, k0: int):
+        """Run on ``b``, whose node 0 is node ``k0`` of the record (see SpatialModel.set_bins)."""
+        self.bins = b
+        self.k0 = int(k0)
+        self.K = self.k0 + b.K
         self.u = b.dpsi + self.Om_v * b.dt  # heading change with the Earth's vertical rate, before b_z
         self.Rm = self.Nx**2 * b.dt
-        self.I = np.eye(4)
+
+    def node_time(self, k: int) -> float:
+        return float(self.bins.node_time[k - self.k0])
 
     def initial(self, psi0=None, sigma0=None):
         psi0 = self.psi0 if psi0 is None else psi0
@@ -687,7 +738,7 @@ class PlanarModel:
 
     def _f(self, x, k):
         x = np.array(x, dtype=float, copy=True)
-        x[..., 0] = wrap(x[..., 0] + self.u[k] - x[..., 2] * self.sbz * self.bins.dt[k])
+        x[..., 0] = wrap(x[..., 0] + self.u[k - self.k0] - x[..., 2] * self.sbz * self.bins.dt[k - self.k0])
         return x
 
     def _h(self, x, k):
@@ -695,14 +746,14 @@ class PlanarModel:
         psi, bx = x[..., 0], x[..., 1] * self.sbx
         c, s = np.cos(psi), np.sin(psi)
         if self.compensation == "exact":
-            pred = self.Om_h * (c * b.C[k] - s * b.S[k])
+            pred = self.Om_h * (c * b.C[k - self.k0] - s * b.S[k - self.k0])
         else:
-            pred = self.Om_h * c * b.dt[k]
-        return (pred + bx * b.dt[k])[..., None]
+            pred = self.Om_h * c * b.dt[k - self.k0]
+        return (pred + bx * b.dt[k - self.k0])[..., None]
 
     def propagate(self, nom: PlanarNominal, k: int):
         nom.x = self._f(nom.x, k)
-        dt = self.bins.dt[k]
+        dt = self.bins.dt[k - self.k0]
         F = self.I.copy()
         F[0, 2] = -dt * self.sbz
         Q = np.zeros((4, 4))
@@ -716,11 +767,11 @@ class PlanarModel:
         x = nom.x
         c, s = np.cos(x[0]), np.sin(x[0])
         if self.compensation == "exact":
-            dp = self.Om_h * (-s * b.C[k] - c * b.S[k])
+            dp = self.Om_h * (-s * b.C[k - self.k0] - c * b.S[k - self.k0])
         else:
-            dp = -self.Om_h * s * b.dt[k]
-        H = np.array([[dp, b.dt[k] * self.sbx, 0.0, 0.0]])
-        return np.array([b.Z[k]]), self._h(x, k), H, np.array([[self.Rm[k]]])
+            dp = -self.Om_h * s * b.dt[k - self.k0]
+        H = np.array([[dp, b.dt[k - self.k0] * self.sbx, 0.0, 0.0]])
+        return np.array([b.Z[k - self.k0]]), self._h(x, k), H, np.array([[self.Rm[k - self.k0]]])
 
     def inject(self, nom: PlanarNominal, dx):
         nom.x = self.state_add(nom.x, dx)

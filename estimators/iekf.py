@@ -96,7 +96,7 @@ class IEKFStep(EKFStep):
 
     def _finish(self, k: int, P_before) -> float:
         """EKFStep.step after the update: the same bookkeeping, injection, reset and prediction."""
-        model, kf, nom, m = self.model, self.kf, self.nom, self.model.n_core
+        model, kf, nom = self.model, self.kf, self.nom
         dx = kf.x
         if np.isfinite(dx.sum() + kf.P.sum()):
             ll = gaussian_loglik(kf.y, kf.S, kf.SI) if self.want_ll else 0.0
@@ -152,18 +152,22 @@ class IEKF(_FilterBase):
         )
         self.iterations = iterations
 
-    def _align(self, problem: Problem) -> Estimate:
+    def _stepping(self, steps: list | None = None):
         n = self.iterations
         if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= n <= 50):
             raise ValueError(f"iterations must be an integer in [1, 50], got {n!r}")
-        steps = []
 
         def new_step(mdl, psi, sig):
             st = IEKFStep(mdl, psi, sig, int(n))
-            steps.append(st)
+            if steps is not None:
+                steps.append(st)
             return st
 
-        est = self._run(problem, new_step, lambda st, k: st.report(k))
+        return new_step, (lambda st, k: st.report(k))
+
+    def _align(self, problem: Problem) -> Estimate:
+        steps = []
+        est = self._run(problem, *self._stepping(steps))
         updates = sum(s.model.K for s in steps)
-        est.info["iterations_per_update"] = float(sum(s.iterations_used for s in steps) / updates) if updates and n > 1 else 1.0
+        est.info["iterations_per_update"] = float(sum(s.iterations_used for s in steps) / updates) if updates and self.iterations > 1 else 1.0
         return est

@@ -23,12 +23,16 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from northbench.scenarios.units import wrap_angle
+
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
 from .rigid import RigidProblem
 from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
+from .growing_graph import GrowingFactors
+from .streaming import BinStream, Follower, Snapshot
 
 
 class ISAM2Smoother(Estimator):
@@ -83,112 +87,202 @@ class ISAM2Smoother(Estimator):
         p.relinearizeSkip = max(1, int(self.relinearize_skip) // int(self.update_bins))  # relinearize_skip counts bins; ISAM2 counts updates
         return gtsam.ISAM2(p)
 
-    def _rebuild(self, F: SpatialFactors, values: gtsam.Values, k_end: int, graph=None) -> gtsam.ISAM2:
+    def _factors(self, bins, latitude, sensor, growing: bool = False) -> SpatialFactors:
+        return (GrowingFactors if growing else SpatialFactors)(bins, latitude, sensor, self.compensation)
+
+    def _preintegrate(self, record, sensor):
+        N, vrw = spatial_noise(sensor)
+        return preintegrate(record, self.bin_s, gyro_noise_density=N, accel_noise_density=vrw)
+
+    def _align(self, problem: Problem) -> Estimate:
+        rec, lat, sensor = problem.record, problem.latitude, problem.sensor
+        F = self._factors(self._preintegrate(rec, sensor), lat, sensor)
+        out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
+        search = []
+
+        def coarse():  # the global search on the whole record (it looks only at the data up to each check)
+            if not search:
+                search.append(CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid))
+            return search[0]
+
+        run = ISAM2Pass(self, F, coarse, end=F.bins.K)
+        for e in (max(node_at(F.bins.node_time, te), 1) for te in problem.eval_times):
+            run.advance(e, flush=True)
+            out.add(*run.report(e))
+        run.advance(F.bins.K)
+        return out.build()
+
+    def follower(self, latitude: float, sensor, first):
+        """isam2 on a stream opening with ``first`` (see estimators.streaming)."""
+        return ISAM2Follower(self, latitude, sensor, first)
+
+
+class ISAM2Pass:
+    """One ISAM2 pass over ``F``'s bins: ``advance(k_end)`` brings bins in up to node k_end, ``report(k)``
+    answers at node k. ``coarse()`` returns the global search over the data so far; ``end`` is the
+    record's last node when known (a batch run: the global check runs there too)."""
+
+    def __init__(self, est: ISAM2Smoother, F: SpatialFactors, coarse, end: int | None = None):
+        self.est, self.F, self.coarse, self.end = est, F, coarse, end
+        self.first = first = max(min(2, F.bins.K), 1)  # start once two levelling factors exist
+        self.isam = self._rebuild(F.initial_values(F.level_attitude(0.0), np.zeros(3), first), first)
+        self.settled = False
+        self.next_check = F.bins.node_time[0] + est.check_every_s
+        self.checked_at = -1  # node of the last global check
+        self.k = first  # next bin to bring in
+        self.Rk, self.b = None, None
+        self._clear()
+
+    def _clear(self):
+        self.pending, self.pending_values, self.remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+
+    def _rebuild(self, values: gtsam.Values, k_end: int, graph=None) -> gtsam.ISAM2:
         """A fresh ISAM2 holding all factors up to node k_end (``graph``, built if not given), linearised at ``values``."""
-        isam = self._new_isam()
-        isam.update(F.graph(k_end) if graph is None else graph, values)
+        isam = self.est._new_isam()
+        isam.update(self.F.graph(k_end) if graph is None else graph, values)
         self._level_from, self._partial = k_end, None
         return isam
 
-    def _flush(self, F: SpatialFactors, isam, k_end: int):
+    def _flush(self, k_end: int):
         """Bring the levelling of bins not yet in a full block into ISAM2 (a partial block factor,
         replacing the previous partial one) so that an estimate now uses all data up to node k_end."""
         if self._level_from >= k_end:
             return
         g = gtsam.NonlinearFactorGraph()
-        g.add(F.level(self._level_from, k_end))
-        res = isam.update(g, gtsam.Values(), [] if self._partial is None else [self._partial])
+        g.add(self.F.level(self._level_from, k_end))
+        res = self.isam.update(g, gtsam.Values(), [] if self._partial is None else [self._partial])
         self._partial = int(res.getNewFactorsIndices()[0])
 
-    def _align(self, problem: Problem) -> Estimate:
-        rec, lat, sensor = problem.record, problem.latitude, problem.sensor
-        N, vrw = spatial_noise(sensor)
-        bins = preintegrate(rec, self.bin_s, gyro_noise_density=N, accel_noise_density=vrw)
-        F = SpatialFactors(bins, lat, sensor, self.compensation)
-        out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
-        eval_nodes = [max(node_at(bins.node_time, te), 1) for te in problem.eval_times]
-        first = max(min(2, bins.K), 1)  # start once two levelling factors exist
-        isam = self._rebuild(F, F.initial_values(F.level_attitude(0.0), np.zeros(3), first), first)
-        settled = False
-        search = None
-        next_check = bins.node_time[0] + self.check_every_s
-        checked_at = -1  # node of the last global check
-        ei = 0
-        self._search = None
-        self._args = (rec, lat, sensor)
-        while ei < len(eval_nodes) and eval_nodes[ei] <= first:
-            self._report(out, F, isam, eval_nodes[ei])
-            ei += 1
-        Rk, b = None, None
-        pending, pending_values, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
-        for k in range(first, bins.K):
-            if Rk is None or (k % self.relinearize_skip == 0 and not pending.size()):  # refresh the propagation from the estimate
-                Rk = isam.calculateEstimateRot3(R(k)).matrix()
-                b = np.asarray(isam.calculateEstimateVector(B))
+    def advance(self, k_end: int, flush: bool = False) -> None:
+        """Bins up to node k_end into the smoother; ``flush``: hand ISAM2 everything before an answer at k_end."""
+        est, F = self.est, self.F
+        for k in range(self.k, k_end):
+            if self.Rk is None or (k % est.relinearize_skip == 0 and not self.pending.size()):  # refresh the propagation from the estimate
+                self.Rk = self.isam.calculateEstimateRot3(R(k)).matrix()
+                self.b = np.asarray(self.isam.calculateEstimateVector(B))
             for f in F.gyro(k):
-                pending.add(f)
+                self.pending.add(f)
             if k + 1 - self._level_from >= LEVEL_BLOCK:  # a full block of levelling factors
-                pending.add(F.level(self._level_from, k + 1))
-                remove += [] if self._partial is None else [self._partial]
+                self.pending.add(F.level(self._level_from, k + 1))
+                self.remove += [] if self._partial is None else [self._partial]
                 self._level_from, self._partial = k + 1, None
-            Rk = F.step(k, Rk, b)
-            pending_values.insert(R(k + 1), gtsam.Rot3(Rk))
-            t_now = bins.node_time[k + 1]
-            check = not settled and (t_now >= next_check or k + 1 == bins.K)
-            report = ei < len(eval_nodes) and eval_nodes[ei] <= k + 1
-            if check or report or (k + 1) % self.update_bins == 0 or k + 1 == bins.K:
-                isam.update(pending, pending_values, remove)
-                pending, pending_values, remove = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+            self.Rk = F.step(k, self.Rk, self.b)
+            self.pending_values.insert(R(k + 1), gtsam.Rot3(self.Rk))
+            t_now = F.bins.node_time[k + 1]
+            check = not self.settled and (t_now >= self.next_check or k + 1 == self.end)
+            if check or (flush and k + 1 == k_end) or (k + 1) % est.update_bins == 0 or k + 1 == self.end:
+                self.isam.update(self.pending, self.pending_values, self.remove)
+                self._clear()
             if check:
-                next_check = t_now + self.check_every_s
-                search = search or self._coarse()
-                self._flush(F, isam, k + 1)
-                isam, settled = self._check(F, isam, search, k + 1)
-                checked_at, Rk = k + 1, None
-            while ei < len(eval_nodes) and eval_nodes[ei] <= k + 1:
-                self._flush(F, isam, k + 1)
-                if not settled and checked_at != k + 1:  # never report a local minimum the global search would reject
-                    search = search or self._coarse()
-                    isam, settled = self._check(F, isam, search, k + 1)
-                    checked_at = k + 1
-                self._report(out, F, isam, eval_nodes[ei])
-                Rk = None
-                ei += 1
-        return out.build()
+                self.next_check = t_now + est.check_every_s
+                self._flush(k + 1)
+                self._check(k + 1)
+                self.checked_at, self.Rk = k + 1, None
+        self.k = max(self.k, k_end)
 
-    def _coarse(self) -> CoarseSearch:
-        if self._search is None:
-            self._search = CoarseSearch(*self._args, self.coarse_bin_s, self.heading_grid)
-        return self._search
-
-    def _check(self, F, isam, search, k_end):
+    def _check(self, k_end: int):
         """Compare with the global search on the data so far; rebuild from its solution when that is
         more than 3σ away in heading or fits the graph better than ISAM2's estimate."""
+        F, isam = self.F, self.isam
         C0 = F.nav_attitude(0, isam.calculateEstimateRot3(R(0)))
         h, s = heading_with_sigma(C0, _cov(isam, R(0)))
-        Cg, bg, ag, _ = global_start(search, RigidProblem(F, k_end), F.bins.node_time[k_end])
+        Cg, bg, ag, _ = global_start(self.coarse(), RigidProblem(F, k_end), F.bins.node_time[k_end])
         v = F.initial_values(Cg, bg, k_end, accel_bias=ag)
         hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
         d = abs(np.angle(np.exp(1j * (hg - h))))
         g = F.graph(k_end)
         if (np.isfinite(s) and d > 3.0 * s) or g.error(v) < g.error(isam.calculateEstimate()):
-            isam = self._rebuild(F, v, k_end, g)
+            self.isam = isam = self._rebuild(v, k_end, g)
             h, s = heading_with_sigma(F.nav_attitude(0, isam.calculateEstimateRot3(R(0))), _cov(isam, R(0)))
-        return isam, bool(np.isfinite(s) and s < np.radians(self.settle_sigma_deg))
+        self.settled = bool(np.isfinite(s) and s < np.radians(self.est.settle_sigma_deg))
 
-    def _report(self, out: EstimateBuilder, F: SpatialFactors, isam, k: int):
-        for _ in range(self.extra_iterations):  # relinearise what the last updates moved
+    def report(self, k: int):
+        """(heading, σ, initial heading, σ, gyro bias, σ) at node k ≤ the last node brought in."""
+        F = self.F
+        if k > self.first:  # (answers at the first nodes come before any bin is brought in)
+            self._flush(k)
+            if not self.settled and self.checked_at != k:  # never report a local minimum the global search would reject
+                self._check(k)
+                self.checked_at = k
+            self.Rk = None
+        isam = self.isam
+        for _ in range(self.est.extra_iterations):  # relinearise what the last updates moved
             isam.update()
         R0, Rk = isam.calculateEstimateRot3(R(0)), isam.calculateEstimateRot3(R(k))
         h0, s0 = heading_with_sigma(F.nav_attitude(0, R0), _cov(isam, R(0)))
         hk, sk = heading_with_sigma(F.nav_attitude(k, Rk), _cov(isam, R(k)))
         if not (np.isfinite(s0) and s0 <= np.radians(5.0)):
-            s0p = honest_sigma(self._coarse(), F.bins.node_time[k], h0, s0)
+            s0p = honest_sigma(self.coarse(), F.bins.node_time[k], h0, s0)
             if s0p > s0:
                 sk = sk * s0p / s0 if np.isfinite(s0) and s0 > 0 else s0p
                 s0 = s0p
         cb = _cov(isam, B)
-        out.add(hk, sk, h0, s0, isam.calculateEstimateVector(B), np.sqrt(np.abs(np.diag(cb))))
+        return hk, sk, h0, s0, isam.calculateEstimateVector(B), np.sqrt(np.abs(np.diag(cb)))
+
+
+class ISAM2Follower(Follower):
+    """``ISAM2Pass`` fed as the bins arrive. Until the heading settles the raw samples are kept, for the
+    global search over the data so far; once it has settled only the bin being filled is held."""
+
+    def __init__(self, est: ISAM2Smoother, latitude: float, sensor, first):
+        super().__init__(est)
+        if est.compensation not in ("exact", "zeroth"):
+            raise ValueError(f"compensation must be 'exact' or 'zeroth', got {est.compensation!r}")
+        self.latitude, self.sensor = latitude, sensor
+        self.stream = BinStream(first, float(est.bin_s))
+        self.raw = [first]  # the samples so far, while the global search may still be needed
+        self._search, self._search_end = None, None
+        self.run = None
+        self._advance()
+
+    def _coarse(self):
+        t_end = self.run.F.bins.node_time[self.run.k] if self.run is not None else None
+        if self.raw is not None and (self._search is None or self._search_end != t_end):
+            rec = _joined(self.raw).head(t_end)
+            est = self.estimator
+            self._search = CoarseSearch(rec, self.latitude, self.sensor, est.coarse_bin_s, est.heading_grid)
+            self._search_end = t_end
+        return self._search
+
+    def _advance(self):
+        bins = self.stream.take(lambda rec: self.estimator._preintegrate(rec, self.sensor))
+        if bins is not None:
+            if self.run is None:
+                F = self.estimator._factors(bins, self.latitude, self.sensor, growing=True)
+                self.run = ISAM2Pass(self.estimator, F, self._coarse)
+            else:
+                self.run.F.extend(bins)
+            self.run.advance(self.run.F.bins.K)
+        if self.run is not None and self.run.settled and self.raw is not None:
+            self.raw = None  # settled: the global search is not run again
+
+    def _push(self, chunk):
+        self.stream.push(chunk)
+        if self.raw is not None:
+            self.raw.append(chunk)
+        self._advance()
+
+    def _snapshot(self):
+        run = self.run
+        if run is None:
+            return None
+        k = run.F.bins.K
+        run.advance(k, flush=True)
+        h, s, h0, s0, b, bs = run.report(k)
+        if self.raw is not None and run.settled:
+            self.raw = None
+        return Snapshot(float(run.F.bins.node_time[k]), float(wrap_angle(h)), float(s), float(wrap_angle(h0)), float(s0),
+                        np.asarray(b, dtype=float), np.asarray(bs, dtype=float), {"settled": run.settled})
+
+
+def _joined(parts):
+    from northbench.scenarios.record import ImuRecord
+
+    if len(parts) > 1:
+        first = parts[0]
+        parts[:] = [ImuRecord(np.concatenate([p.time for p in parts]), np.concatenate([p.gyro for p in parts]),
+                              np.concatenate([p.accel for p in parts]), first.gyro_axes, first.accel_axes, dict(first.meta))]
+    return parts[0]
 
 
 def _cov(isam, key) -> np.ndarray:

@@ -194,8 +194,11 @@ class UKF(_FilterBase):
         self.beta = beta
         self.kappa = kappa
 
-    def _align(self, problem: Problem) -> Estimate:
+    def _stepping(self):
         if not (np.isfinite(self.alpha) and 0 < self.alpha <= 1):
             raise ValueError(f"alpha must be in (0, 1], got {self.alpha!r}")
         a, b, c = float(self.alpha), float(self.beta), float(self.kappa)
-        return self._run(problem, lambda mdl, psi, sig: UKFStep(mdl, psi, sig, a, b, c), lambda st, k: st.report(k))
+        return (lambda mdl, psi, sig: UKFStep(mdl, psi, sig, a, b, c)), (lambda st, k: st.report(k))
+
+    def _align(self, problem: Problem) -> Estimate:
+        return self._run(problem, *self._stepping())

@@ -1,0 +1,91 @@
+"""The spatial graph's factors over a record that grows: ``GrowingFactors.extend(bins)`` as a stream
+delivers bins (``isam2`` streamed, see estimators.streaming).
+
+The factors of bins already in a graph keep views of the arrays they were built from, so the per-bin
+arrays (the bins and the levelling terms) live in buffers that double when full: appending bins costs
+their own work, and all buffers ever built sum to at most twice the last one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+
+from .preintegration import Bins
+from .spatial_graph import Levelling, SpatialFactors, ZerothGyro
+
+_NODE_FIELDS = ("node_time", "node_index")  # (K+1,)
+_BIN_FIELDS = tuple(f.name for f in fields(Bins) if f.name not in _NODE_FIELDS + ("bias_hat", "gyro_axes"))
+_LEVEL_FIELDS = ("P", "g", "u", "Pf", "PM", "PG", "sigma")
+
+
+class _Buffers:
+    """Named arrays grown along their first axis, capacity doubled when full; ``view(name)`` the filled part."""
+
+    def __init__(self):
+        self.arrays: dict[str, np.ndarray | None] = {}
+        self.size: dict[str, int] = {}
+
+    def append(self, name: str, a) -> None:
+        if a is None:
+            self.arrays[name], self.size[name] = None, 0
+            return
+        a = np.asarray(a)
+        buf, n = self.arrays.get(name), self.size.get(name, 0)
+        if buf is None or n + a.shape[0] > buf.shape[0]:
+            new = np.empty((max(2 * (n + a.shape[0]), 16),) + a.shape[1:], dtype=a.dtype)
+            if buf is not None:
+                new[:n] = buf[:n]
+            self.arrays[name] = buf = new
+        buf[n : n + a.shape[0]] = a
+        self.size[name] = n + a.shape[0]
+
+    def view(self, name: str):
+        buf = self.arrays[name]
+        return None if buf is None else buf[: self.size[name]]
+
+
+class GrowingFactors(SpatialFactors):
+    """``SpatialFactors`` whose bins grow; node indices and the Earth-rate frame (t0) stay the record's."""
+
+    def __init__(self, bins: Bins, latitude: float, sensor, compensation: str = "exact"):
+        super().__init__(bins, latitude, sensor, compensation)
+        self._latitude, self._sensor = latitude, sensor
+        self._buf = _Buffers()
+        self._store(bins, self.levelling, first=True)
+
+    def _store(self, bins: Bins, lev: Levelling, first: bool) -> None:
+        buf = self._buf
+        for name in _NODE_FIELDS:
+            a = getattr(bins, name)
+            buf.append(name, a if first else a[1:])  # a segment's node 0 is the record's last node
+        for name in _BIN_FIELDS:
+            buf.append(name, getattr(bins, name))
+        for name in _LEVEL_FIELDS:
+            buf.append(name, getattr(lev, name))
+        self.bins = Bins(
+            **{n: buf.view(n) for n in _NODE_FIELDS + _BIN_FIELDS},
+            bias_hat=self.bins.bias_hat,
+            gyro_axes=self.bins.gyro_axes,
+        )
+        whole = Levelling.__new__(Levelling)  # the same terms, over the buffers (no recomputation)
+        for name in _LEVEL_FIELDS:
+            setattr(whole, name, buf.view(name))
+        whole.b_hat = self.levelling.b_hat
+        self.levelling = whole
+        self.zeroth = ZerothGyro(self.bins, self.omega)
+
+    def extend(self, new: Bins) -> None:
+        """Append ``new``, whose node 0 is the record's last node (sample indices relative to it)."""
+        seg = SpatialFactors(new, self._latitude, self._sensor, self.compensation)
+        self._pims.extend(seg._pims)
+        lev = seg.levelling
+        if self.compensation == "exact":  # the segment's up is referred to its own start; the record's to t0
+            turn = self.frame_to_nav(self.bins.K).T  # Exp(ω_ie^n·(t_K − t0)), t_K the segment's start
+            lev.u = lev.u @ turn.T
+        offset = int(self.bins.node_index[-1])
+        new = Bins(**{f.name: getattr(new, f.name) for f in fields(Bins)})
+        new.node_index = new.node_index + offset
+        self._store(new, lev, first=False)
+

@@ -1,0 +1,161 @@
+"""The streaming side of the estimator contract: samples pushed in chunks, an answer at any moment.
+
+An online estimator (``online = True``) that can be streamed has a method
+``follower(latitude, sensor, first) -> Follower``: ``first`` is the opening window of the stream (an
+``ImuRecord``, FRD, rad/s, m/s², already checked as a log is), later samples arrive through
+``Follower.push(chunk)``, and ``Follower.snapshot()`` answers "heading, σ, initial heading, σ, gyro
+bias, σ" at the last complete bin node. The answer equals the batch ``align`` on the same prefix of
+the record (the samples up to that node): the filters run the very same steps, the smoother the same
+graph. A batch-only estimator has no follower; ``make_follower`` refuses it with the reason.
+
+``BinStream`` holds the samples of the bin being filled and hands out complete bins: the nodes are
+every ``round(bin_s/dt)`` samples from the first, as ``preintegration.node_indices`` lays them on a
+whole record, so the bins of a stream are the bins of the record.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from northbench.scenarios.record import ImuRecord
+
+from .base import POLE_MARGIN_DEG, Estimator, UnsupportedInput, resolve_model
+from .preintegration import Bins
+
+
+@dataclass
+class Snapshot:
+    """What a follower knows at data time ``time`` (s, record clock); angles in rad, biases in rad/s."""
+
+    time: float
+    heading: float
+    heading_sigma: float
+    initial_heading: float
+    initial_heading_sigma: float
+    gyro_bias: np.ndarray
+    gyro_bias_sigma: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def last(self) -> dict[str, Any]:
+        """As ``Estimate.last()``."""
+        return {
+            "time": float(self.time),
+            "heading": float(self.heading),
+            "heading_sigma": float(self.heading_sigma),
+            "initial_heading": float(self.initial_heading),
+            "initial_heading_sigma": float(self.initial_heading_sigma),
+            "gyro_bias": [float(x) for x in self.gyro_bias],
+            "gyro_bias_sigma": [float(x) for x in self.gyro_bias_sigma],
+        }
+
+
+class BinStream:
+    """Samples in, complete bins out (``take``), holding only the samples of the bin being filled."""
+
+    def __init__(self, first: ImuRecord, bin_s: float):
+        self.dt = float(first.dt)  # the sample period of the opening window fixes the bin layout
+        self.m = max(1, int(round(bin_s * (1.0 / self.dt))))  # samples per bin (preintegration.node_indices)
+        self.gyro_axes, self.accel_axes = first.gyro_axes, first.accel_axes
+        self.meta = dict(first.meta)
+        self._t, self._g, self._a = [first.time], [first.gyro], [first.accel]
+        self.n_held = first.n
+        self.t_last = float(first.time[-1])
+
+    def push(self, chunk: ImuRecord) -> None:
+        if chunk.n:
+            self._t.append(chunk.time)
+            self._g.append(chunk.gyro)
+            self._a.append(chunk.accel)
+            self.n_held += chunk.n
+            self.t_last = float(chunk.time[-1])
+
+    def held(self) -> ImuRecord:
+        """The samples held (from the last complete node on), as a record."""
+        if len(self._t) > 1:
+            self._t, self._g, self._a = [np.concatenate(self._t)], [np.concatenate(self._g)], [np.concatenate(self._a)]
+        rec = ImuRecord(self._t[0], self._g[0], self._a[0], self.gyro_axes, self.accel_axes, dict(self.meta))
+        rec.__dict__["dt"] = self.dt  # (cached property) the stream's period, so the slice bins as the record does
+        return rec
+
+    def take(self, preintegrate: Callable[[ImuRecord], Bins]) -> Bins | None:
+        """The complete bins held (None if there is none yet); keeps the samples from their last node on."""
+        j = (self.n_held - 1) // self.m
+        if j < 1:
+            return None
+        rec = self.held()
+        n = j * self.m + 1
+        part = ImuRecord(rec.time[:n], rec.gyro[:n], rec.accel[:n], rec.gyro_axes, rec.accel_axes, rec.meta)
+        part.__dict__["dt"] = self.dt
+        bins = preintegrate(part)
+        k = n - 1
+        self._t, self._g, self._a = [rec.time[k:].copy()], [rec.gyro[k:].copy()], [rec.accel[k:].copy()]
+        self.n_held = self.n_held - k
+        return bins
+
+
+class Follower:
+    """A streamed estimator run. Subclasses implement ``_push(chunk)`` and ``_snapshot()``."""
+
+    def __init__(self, estimator: Estimator):
+        self.estimator = estimator
+        self.wall = 0.0  # seconds spent inside push/snapshot
+
+    def push(self, chunk: ImuRecord) -> None:
+        t = _time.perf_counter()
+        try:
+            self._push(chunk)
+        finally:
+            self.wall += _time.perf_counter() - t
+
+    def snapshot(self) -> Snapshot | None:
+        """The answer at the last complete bin node; None before the first one."""
+        t = _time.perf_counter()
+        try:
+            return self._snapshot()
+        finally:
+            self.wall += _time.perf_counter() - t
+
+    def _push(self, chunk: ImuRecord) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _snapshot(self) -> Snapshot | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def streamable(estimator: Estimator) -> str | None:
+    """None if ``estimator`` can be streamed, else the one-line reason it cannot."""
+    if callable(getattr(estimator, "follower", None)) and getattr(estimator, "online", False):
+        return None
+    kind = "a batch estimator: it solves once on a finished record" if not getattr(estimator, "online", False) else "online but offers no follower"
+    return f"{estimator.name!r} is {kind}; stream with an online estimator (isam2, ekf, ukf or iekf), or run align on the finished file"
+
+
+def check_stream(estimator: Estimator, first: ImuRecord, latitude: float) -> str:
+    """The checks ``Estimator.align`` makes, on the opening window of a stream; returns the resolved model."""
+    if not np.isfinite(latitude) or abs(latitude) > np.pi / 2:
+        raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg outside [-90, 90]")
+    if abs(latitude) > np.radians(90.0 - POLE_MARGIN_DEG):
+        raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg is within {POLE_MARGIN_DEG:g} deg of a pole: the horizontal Earth rate vanishes and heading is unobservable")
+    model = resolve_model(first, getattr(estimator, "model", "auto"))
+    if model not in estimator.models:
+        raise UnsupportedInput(f"estimator {estimator.name!r} supports the {'/'.join(estimator.models)} model(s), not {model!r}")
+    gx, gy, gz = first.gyro_axes
+    if model == "spatial" and not (gx and gy and gz):
+        raise UnsupportedInput("the spatial model needs three gyro axes (try model='planar')")
+    if model == "planar" and not (gx and gz):
+        raise UnsupportedInput("the planar model needs the x (horizontal) and z (yaw) gyros")
+    return model
+
+
+def make_follower(estimator: Estimator, latitude: float, sensor, first: ImuRecord) -> Follower:
+    """A follower of ``estimator`` on a stream opening with ``first``; the noise model is ``sensor``'s
+    prior (the truth firewall of ``align``). Raises UnsupportedInput (one line) when it cannot be streamed."""
+    why = streamable(estimator)
+    if why:
+        raise UnsupportedInput(why)
+    check_stream(estimator, first, latitude)
+    return estimator.follower(float(latitude), sensor.prior(), first)
