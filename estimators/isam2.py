@@ -179,6 +179,9 @@ class ISAM2Pass:
                 self._check(k + 1)
                 self.checked_at, self.Rk = k + 1, None
         self.k = max(self.k, k_end)
+        if flush and self.pending_values.size():  # bins brought in earlier without an answer
+            self.isam.update(self.pending, self.pending_values, self.remove)
+            self._clear()
 
     def _check(self, k_end: int):
         """Compare with the global search on the data so far; rebuild from its solution when that is
