@@ -61,7 +61,6 @@ def _align_sensor(a, record):
 def align_command(a) -> int:
     from northbench.estimators import registry
     from northbench.estimators.base import UnsupportedInput
-    from northbench.scenarios import units as u
     from northbench.estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
     from northbench.scenarios import plausibility
     from northbench.scenarios.logio import read_log
@@ -96,16 +95,31 @@ def align_command(a) -> int:
         raise CLIError(f"{a.log}: {name}: {err}") from None
     except DeadlineExceeded as err:
         raise CLIError(str(err)) from None
-    last = e.last()
+    model_err = _zeroth_order_term(a, est, record, bin_s, float(np.degrees(e.last()["initial_heading_sigma"])))
+    res = result_document(a, name, est, e.last(), sensor, model_err, "motion_detected_rad" in e.info)
+    if a.json:
+        print(json.dumps(res))
+    else:
+        print_text(a.log, res)
+    return 0
+
+
+def result_document(a, name: str, est, last: dict, sensor, model_err: float, static_refused: bool = False) -> dict:
+    """The answer of ``align`` as a JSON-able dict (degrees, deg/h); ``last`` as ``Estimate.last()``.
+
+    model_err (deg): a known model error, added to the σ root-sum-square; static_refused: a static-only
+    estimator saw the platform turn."""
+    from northbench.estimators import registry
+    from northbench.scenarios import units as u
+
     deg = np.degrees
     sig0, sig = deg(last["initial_heading_sigma"]), deg(last["heading_sigma"])
-    model_err = _zeroth_order_term(a, est, record, bin_s, sig0)
     if model_err:  # a known model error: in the sigma, root-sum-square
         sig0, sig = float(np.hypot(sig0, model_err)), float(np.hypot(sig, model_err))
     observable = bool(np.isfinite(sig0) and sig0 <= UNOBSERVABLE_DEG)
     if observable:
         msg = "heading determined from the Earth rate"
-    elif "motion_detected_rad" in e.info:  # a static-only estimator on a turning log: rotating more will not help
+    elif static_refused:  # a static-only estimator on a turning log: rotating more will not help
         msg = (
             f"heading is not observable by {name} (1-sigma {sig0:.3g} deg > {UNOBSERVABLE_DEG:g} deg): it assumes a "
             f"static platform and this log turns; use an estimator that models the rotation (--estimator {registry.DEFAULT})"
@@ -116,7 +130,7 @@ def align_command(a) -> int:
             "the gyros cannot separate the Earth rate from their bias; a longer record, rotation (carousel/maytag) "
             "or a better gyro would help"
         )
-    res = {
+    return {
         "estimator": name,
         "heading_deg": float(deg(last["heading"])),
         "heading_sigma_deg": _finite_or_none(sig),
@@ -133,16 +147,18 @@ def align_command(a) -> int:
         "noise_model": _noise_model_doc(a, sensor),
         "model_error_deg": model_err,
     }
-    if a.json:
-        print(json.dumps(res))
-    else:
-        b = ", ".join(f"{x:.4g}" for x in res["gyro_bias_deg_h"])
-        print(f"{a.log}: {name}, t = {last['time']:.6g} s")
-        print(f"  heading          {res['heading_deg']:9.4f} deg  (1-sigma {sig:.4g} deg)")
-        print(f"  initial heading  {res['initial_heading_deg']:9.4f} deg  (1-sigma {sig0:.4g} deg)")
-        print(f"  gyro bias        [{b}] deg/h")
-        print(f"  {msg}")
-    return 0
+
+
+def print_text(source: str, res: dict) -> None:
+    """The answer of ``align`` for a person."""
+    b = ", ".join(f"{x:.4g}" for x in res["gyro_bias_deg_h"])
+    sig = res["heading_sigma_deg"] if res["heading_sigma_deg"] is not None else float("inf")
+    sig0 = res["initial_heading_sigma_deg"] if res["initial_heading_sigma_deg"] is not None else float("inf")
+    print(f"{source}: {res['estimator']}, t = {res['time_s']:.6g} s")
+    print(f"  heading          {res['heading_deg']:9.4f} deg  (1-sigma {sig:.4g} deg)")
+    print(f"  initial heading  {res['initial_heading_deg']:9.4f} deg  (1-sigma {sig0:.4g} deg)")
+    print(f"  gyro bias        [{b}] deg/h")
+    print(f"  {res['message']}", flush=True)
 
 
 def _zeroth_order_term(a, est, record, bin_s: float, sigma_deg: float) -> float:

@@ -248,6 +248,9 @@ class FilterFollower(Follower):
             self.bank.model.set_bins(bins, self.bank.model.K)
         self.bank.advance(self.bank.model.K)
 
+    def nodes(self) -> int:
+        return 0 if self.bank is None else self.bank.k
+
     def _push(self, chunk):
         self.stream.push(chunk)
         self._advance()

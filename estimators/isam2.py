@@ -259,6 +259,9 @@ class ISAM2Follower(Follower):
         if self.run is not None and self.run.settled and self.raw is not None:
             self.raw = None  # settled: the global search is not run again
 
+    def nodes(self) -> int:
+        return 0 if self.run is None else self.run.F.bins.K
+
     def _push(self, chunk):
         self.stream.push(chunk)
         if self.raw is not None:

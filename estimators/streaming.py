@@ -119,6 +119,10 @@ class Follower:
         finally:
             self.wall += _time.perf_counter() - t
 
+    def nodes(self) -> int:
+        """How many bin nodes the estimator has taken in (a new answer exists only when this grows)."""
+        raise NotImplementedError
+
     def _push(self, chunk: ImuRecord) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 

@@ -1,0 +1,168 @@
+"""The streaming contract (estimators.streaming): samples pushed in chunks answer as the batch ``align``
+on the same prefix — to 1e-9 rad for the filters (the same steps in the same order), within 0.01σ for
+isam2 (the same graph; the order of relinearisations and global checks depends on when answers are
+asked for). Batch-only estimators are refused with their reason. The bins of a stream are the bins of
+the record; the growing spatial graph is the spatial graph of the concatenated bins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from northbench.estimators import registry
+from northbench.estimators.base import UnsupportedInput
+from northbench.estimators.growing_graph import GrowingFactors
+from northbench.estimators.preintegration import preintegrate
+from northbench.estimators.spatial_graph import SpatialFactors
+from northbench.estimators.streaming import BinStream, make_follower, streamable
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.record import ImuRecord
+from northbench.scenarios.sensors import sensor_model
+
+FILTER_TOL_RAD = 1e-9
+ISAM2_TOL_SIGMA = 0.01
+
+
+def _slice(rec: ImuRecord, a: int, b: int) -> ImuRecord:
+    return ImuRecord(rec.time[a:b], rec.gyro[a:b], rec.accel[a:b], rec.gyro_axes, rec.accel_axes, dict(rec.meta))
+
+
+@functools.lru_cache(maxsize=None)
+def _case(motion: str, axes: str = "xyz", seed: int = 5, duration: float = 240.0, grade: str = "tactical"):
+    spec = ScenarioSpec.from_mapping(
+        {"motion": motion, "grade": grade, "duration_s": duration, "latitude_deg": 45.0, "heading_deg": 130.0, "gyro_axes": axes}, where="t"
+    )
+    rec, _ = generate(spec, seed)
+    s = sensor_model(grade)
+    s = dataclasses.replace(s, gyro=dataclasses.replace(s.gyro, present=rec.gyro_axes))
+    return rec, s, np.radians(45.0)
+
+
+def _stream_and_compare(name: str, rec, sensor, lat, params=None, seed=0, n_checks=5):
+    """Push ``rec`` in irregular chunks; at random moments compare the snapshot with a batch run on the
+    prefix up to the snapshot's node. Returns the differences (rad) and the batch σ0 (rad) per check."""
+    params = params or {}
+    rng = np.random.default_rng(seed)
+    f = make_follower(registry.make(name, **params), lat, sensor, _slice(rec, 0, 1200))
+    i, out = 1200, []
+    check_at = set(np.sort(rng.choice(np.arange(rec.n // 3000, rec.n // 1500), n_checks, replace=False)))
+    step = 0
+    while i < rec.n:
+        j = min(rec.n, i + int(rng.integers(1, 3000)))
+        f.push(_slice(rec, i, j))
+        i, step = j, step + 1
+        if step in check_at or i == rec.n:
+            snap = f.snapshot()
+            k = int(np.searchsorted(rec.time, snap.time + 1e-9))
+            b = registry.make(name, **params).align(_slice(rec, 0, k), lat, sensor)
+            d = np.array([
+                abs(np.angle(np.exp(1j * (snap.heading - b.heading[-1])))),
+                abs(np.angle(np.exp(1j * (snap.initial_heading - b.initial_heading[-1])))),
+                abs(snap.heading_sigma - b.heading_sigma[-1]),
+                abs(snap.initial_heading_sigma - b.initial_heading_sigma[-1]),
+                float(np.max(np.abs(snap.gyro_bias - b.gyro_bias[-1]))),
+            ])
+            out.append((snap.time, d, float(b.initial_heading_sigma[-1]), float(b.heading_sigma[-1])))
+    assert len(out) >= 2
+    return out
+
+
+@pytest.mark.parametrize(
+    "name,motion,axes,comp",
+    [
+        ("ekf", "carousel", "xyz", "exact"),
+        ("ekf", "random-yaw", "xyz", "zeroth"),
+        ("ekf", "carousel", "xz", "exact"),
+        ("ukf", "carousel", "xyz", "exact"),
+        ("ukf", "carousel", "xz", "zeroth"),
+        ("iekf", "random-yaw", "xyz", "exact"),
+    ],
+)
+def test_a_streamed_filter_answers_as_the_batch_filter_on_the_same_prefix(name, motion, axes, comp):
+    rec, s, lat = _case(motion, axes)
+    for t, d, _, _ in _stream_and_compare(name, rec, s, lat, {"compensation": comp}):
+        assert np.all(d[:4] <= FILTER_TOL_RAD), (t, d)
+        assert d[4] <= 1e-12, (t, d)  # rad/s
+
+
+@pytest.mark.parametrize("motion,comp", [("carousel", "exact"), ("random-yaw", "exact"), ("carousel", "zeroth")])
+def test_streamed_isam2_answers_within_a_hundredth_of_sigma_of_batch_isam2_on_the_same_prefix(motion, comp):
+    rec, s, lat = _case(motion)
+    for t, d, s0, s1 in _stream_and_compare("isam2", rec, s, lat, {"compensation": comp}, seed=1):
+        assert d[1] <= ISAM2_TOL_SIGMA * s0, (t, d, s0)
+        assert d[0] <= ISAM2_TOL_SIGMA * s1, (t, d, s1)
+        assert d[3] <= ISAM2_TOL_SIGMA * s0 and d[2] <= ISAM2_TOL_SIGMA * s1, (t, d)
+
+
+def test_static_isam2_streamed_from_an_unknown_heading_settles_as_the_batch_run():
+    rec, s, lat = _case("static", grade="navigation", duration=180.0)
+    for t, d, s0, _ in _stream_and_compare("isam2", rec, s, lat, seed=2, n_checks=3):
+        assert d[1] <= ISAM2_TOL_SIGMA * s0, (t, d, s0)
+
+
+@pytest.mark.parametrize("name", ["lm", "coarse", "ekf-rts"])
+def test_batch_only_estimators_are_refused_with_their_reason(name):
+    est = registry.make(name)
+    why = streamable(est)
+    assert why and name in why and "\n" not in why
+    rec, s, lat = _case("carousel")
+    with pytest.raises(UnsupportedInput, match="batch estimator|offers no follower"):
+        make_follower(est, lat, s, _slice(rec, 0, 1200))
+
+
+def test_the_stream_checks_the_model_as_align_does():
+    rec, s, lat = _case("carousel", "xz")
+    with pytest.raises(UnsupportedInput, match="planar"):
+        make_follower(registry.make("isam2"), lat, s, _slice(rec, 0, 1200))
+    with pytest.raises(UnsupportedInput, match="pole"):
+        make_follower(registry.make("ekf"), np.radians(89.5), s, _slice(rec, 0, 1200))
+
+
+def test_the_bins_of_a_stream_are_the_bins_of_the_record():
+    rec, s, _ = _case("random-yaw")
+    whole = preintegrate(rec, 1.0, gyro_noise_density=s.gyro.noise_density, accel_noise_density=s.accel.noise_density)
+    bs = BinStream(_slice(rec, 0, 250), 1.0)
+    got = []
+    rng = np.random.default_rng(3)
+    i = 250
+    while i < rec.n:
+        j = min(rec.n, i + int(rng.integers(1, 700)))
+        bs.push(_slice(rec, i, j))
+        i = j
+        b = bs.take(lambda r: preintegrate(r, 1.0, gyro_noise_density=s.gyro.noise_density, accel_noise_density=s.accel.noise_density))
+        if b is not None:
+            got.append(b)
+    assert sum(b.K for b in got) == whole.K
+    assert bs.n_held == 1  # only the last node's sample is held once every bin is out
+    for name in ("dt", "dR", "J", "cov", "M", "up", "dfdb", "up_sigma", "t_mid", "specific_force"):
+        cat = np.concatenate([getattr(b, name) for b in got])
+        np.testing.assert_allclose(cat, getattr(whole, name), rtol=1e-12, atol=1e-15, err_msg=name)
+    nt = np.concatenate([got[0].node_time] + [b.node_time[1:] for b in got[1:]])
+    np.testing.assert_array_equal(nt, whole.node_time)
+
+
+@pytest.mark.parametrize("comp", ["exact", "zeroth"])
+def test_the_growing_graph_is_the_graph_of_the_concatenated_bins(comp):
+    import gtsam
+
+    rec, s, lat = _case("carousel")
+    kw = dict(gyro_noise_density=s.gyro.noise_density, accel_noise_density=s.accel.noise_density)
+    whole = SpatialFactors(preintegrate(rec, 1.0, **kw), lat, s, comp)
+    cuts = [0, 3001, 3901, 12001, rec.n]  # one past a node sample (nodes every 100 samples), and the end
+    G = GrowingFactors(preintegrate(_slice(rec, cuts[0], cuts[1]), 1.0, **kw), lat, s, comp)
+    for a, b in zip(cuts[1:-1], cuts[2:]):
+        G.extend(preintegrate(_slice(rec, a - 1, b), 1.0, **kw))  # a segment starts at the last node's sample
+    assert G.bins.K == whole.bins.K
+    for name in ("P", "g", "u", "Pf", "PM", "PG", "sigma"):
+        np.testing.assert_allclose(getattr(G.levelling, name), getattr(whole.levelling, name), rtol=1e-12, atol=1e-14, err_msg=name)
+    np.testing.assert_array_equal(G.bins.node_index, whole.bins.node_index)
+    k_end = whole.bins.K
+    v = whole.initial_values(whole.level_attitude(0.7), np.full(3, 1e-6), k_end)
+    e_whole = whole.graph(k_end).error(v)
+    e_grow = G.graph(k_end).error(v)
+    assert isinstance(v, gtsam.Values)
+    assert abs(e_grow - e_whole) <= 1e-9 * max(1.0, e_whole)
