@@ -32,6 +32,10 @@ The checks:
 - ``check_large_initial_error``: a 180° wrong aid gives valid output (no NaN, no exception).
 - ``check_unsupported_input``: a clear one-line ``UnsupportedInput`` on gyro axes it cannot use and
   near a pole.
+- ``check_streaming`` (an estimator with a follower, estimators.streaming): a record pushed in
+  irregular chunks answers, at several moments, as a batch run on the same prefix — heading and initial
+  heading within ``STREAM_TOL_SIGMA`` of the batch σ, σ within that fraction of itself — at a data time
+  on a bin node inside what was pushed.
 
 An estimator that takes an aid (``takes_aid``) is given truth + N(0, ``AIDED_SIGMA_DEG``²) with that σ
 declared, as an aided alignment would be; all others get nothing. Declared expected failures
@@ -61,6 +65,7 @@ LATITUDES = (-35.0, 10.0, 60.0)
 HEADINGS_PER_LATITUDE = 2
 KIT_SEED = 20261215
 SCENARIO_TAGS = {"rotating", "single-gyro", "static"}
+STREAM_TOL_SIGMA = 0.01  # a streamed answer against the batch answer on the same prefix, in batch σ
 
 
 class ExpectedFailure(Exception):
@@ -315,6 +320,43 @@ def check_unsupported_input(estimator: Estimator):
         raise AssertionError(f"{estimator.name} accepted latitude 89.5 deg (heading unobservable near a pole)")
 
 
+def check_streaming(estimator: Estimator):
+    from northbench.scenarios.record import ImuRecord
+
+    from .streaming import make_follower
+
+    case = {"motion": "carousel", "seed": 16, "heading_deg": -100.0, "duration_s": 180.0, "grade": "tactical", "latitude_deg": 40.0}
+    rec, tr = _scenario(case["motion"], case["seed"], case["heading_deg"], case["duration_s"], _axes(estimator), case["grade"], case["latitude_deg"])
+
+    def part(a, b):
+        return ImuRecord(rec.time[a:b], rec.gyro[a:b], rec.accel[a:b], rec.gyro_axes, rec.accel_axes, dict(rec.meta))
+
+    who = f"{estimator.name} streamed"
+    rng = np.random.Generator(np.random.PCG64(KIT_SEED + 2))
+    i = rec.n // 12
+    f = make_follower(_instance_for(estimator, tr, case), tr.latitude, tr.sensor, part(0, i))
+    checks = {rec.n // 3, rec.n // 2, rec.n}
+    compared = 0
+    while i < rec.n:
+        j = min(rec.n, i + int(rng.integers(1, rec.n // 20)))
+        f.push(part(i, j))
+        if any(i < c <= j for c in checks):
+            snap = f.snapshot()
+            assert snap is not None, f"{who}: no answer after {rec.time[j - 1] - rec.time[0]:.1f} s of data"
+            assert rec.time[0] < snap.time <= rec.time[j - 1] + 1e-9, f"{who}: answer at t={snap.time} outside the data pushed"
+            k = int(np.searchsorted(rec.time, snap.time + 1e-9))
+            b = _instance_for(estimator, tr, case).align(part(0, k), tr.latitude, tr.sensor)
+            for what, x, y, s in (("heading", snap.heading, b.heading[-1], b.heading_sigma[-1]),
+                                  ("initial heading", snap.initial_heading, b.initial_heading[-1], b.initial_heading_sigma[-1])):
+                d = abs(float(_wrap(x - y)))
+                assert d <= STREAM_TOL_SIGMA * s, f"{who}: {what} at t={snap.time:.6g} s differs from the batch run on the same prefix by {np.degrees(d):.3g} deg ({d / s:.3g} sigma)"
+            for what, x, y in (("heading_sigma", snap.heading_sigma, b.heading_sigma[-1]), ("initial_heading_sigma", snap.initial_heading_sigma, b.initial_heading_sigma[-1])):
+                assert abs(x - y) <= STREAM_TOL_SIGMA * y, f"{who}: {what} {x:.6g} against {y:.6g} rad in the batch run on the same prefix"
+            compared += 1
+        i = j
+    assert compared == len(checks), f"{who}: compared {compared} of {len(checks)} moments"
+
+
 ALL_CHECKS = [
     check_contract,
     check_output_shapes_and_ranges,
@@ -329,8 +371,10 @@ ALL_CHECKS = [
 
 
 def all_checks(estimator: Estimator):
-    """The checks applicable to ``estimator``."""
-    return list(ALL_CHECKS)
+    """The checks applicable to ``estimator`` (``check_streaming`` to those with a follower)."""
+    from .streaming import streamable
+
+    return list(ALL_CHECKS) + ([check_streaming] if streamable(estimator) is None else [])
 
 
 def check_estimator(estimator: Estimator) -> dict[str, str]:

@@ -166,3 +166,28 @@ def test_the_growing_graph_is_the_graph_of_the_concatenated_bins(comp):
     e_grow = G.graph(k_end).error(v)
     assert isinstance(v, gtsam.Values)
     assert abs(e_grow - e_whole) <= 1e-9 * max(1.0, e_whole)
+
+
+def test_the_kit_judges_a_follower_against_the_batch_run_and_catches_one_that_drifts():
+    from northbench.estimators.checks import all_checks, check_streaming
+    from northbench.estimators.ekf import EKF, FilterFollower
+
+    assert check_streaming in all_checks(registry.make("ekf"))
+    assert check_streaming not in all_checks(registry.make("lm"))
+    check_streaming(registry.make("ekf"))
+
+    class Drifting(FilterFollower):
+        def _snapshot(self):
+            snap = super()._snapshot()
+            if snap is not None:
+                snap.initial_heading += 0.02 * snap.initial_heading_sigma  # 2 % of σ: more than the kit allows
+            return snap
+
+    class DriftingEKF(EKF):
+        name = "drifting-ekf"
+
+        def follower(self, latitude, sensor, first):
+            return Drifting(self, latitude, sensor, first)
+
+    with pytest.raises(AssertionError, match="initial heading .* differs from the batch run"):
+        check_streaming(DriftingEKF())
