@@ -94,20 +94,110 @@ def cmd_simulate(a) -> int:
         raise CLIError(
             f"simulate: {src} {spec.latitude_deg:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg"
         )
+    stream = a.output == "-"
     out = Path(a.output)
-    if out.suffix.lower() not in (".csv", ".parquet", ".pq"):
-        raise CLIError(f"{out}: expected an output path ending in .csv or .parquet")
-    if not out.resolve().parent.is_dir():  # before minutes of simulation, not after
-        raise CLIError(f"{out}: the directory {out.parent} does not exist; create it or choose another output path")
-    record, truth = generate(spec, a.seed)
-    doc = truth_document(truth, a.seed)  # everything computed before anything is written
-    write_log(record, out, frame=a.frame, increments=a.increments)
-    write_truth(out, doc)
+    if a.speed is not None and not a.realtime:
+        raise CLIError("simulate: --speed needs --realtime (the pace of the rows written)")
+    if not stream:
+        if out.suffix.lower() not in (".csv", ".parquet", ".pq"):
+            raise CLIError(f"{out}: expected an output path ending in .csv or .parquet, or - for CSV on stdout")
+        if a.realtime and out.suffix.lower() != ".csv":
+            raise CLIError(f"{out}: --realtime writes CSV as it goes; expected an output path ending in .csv, or -o - (stdout)")
+        if not out.resolve().parent.is_dir():  # before minutes of simulation, not after
+            raise CLIError(f"{out}: the directory {out.parent} does not exist; create it or choose another output path")
+    truth_out = Path(a.truth) if a.truth else (None if stream else truth_path(out))
+    if a.truth and not truth_out.resolve().parent.is_dir():
+        raise CLIError(f"--truth {truth_out}: the directory {truth_out.parent} does not exist; create it or choose another path")
+    if not (stream or a.realtime):
+        record, truth = generate(spec, a.seed)
+        doc = truth_document(truth, a.seed)  # everything computed before anything is written
+        write_log(record, out, frame=a.frame, increments=a.increments)
+        write_truth(out, doc, truth_out)
+        if not a.quiet:
+            print(f"wrote {out} ({record.n} samples, {record.duration:g} s at {spec.rate_hz:g} Hz) and {truth_out}; {_heading_note(doc)}")
+        return 0
+    return _simulate_stream(a, spec, out if not stream else None, truth_out)
+
+
+def _heading_note(doc: dict) -> str:
+    c0 = doc["crlb_heading_deg"]
+    return f"heading {doc['heading0_deg']:.3f} deg, bound {('%.4f deg' % c0) if c0 is not None else 'unobservable'}"
+
+
+SIM_BATCH_S = 0.02  # --realtime: rows are flushed at most this long (wall time) after they are due
+SIM_MIN_SLEEP_S = 0.005  # ... and no more often than this (a batch per row would cost more than it writes)
+SIM_BATCH_ROWS = 100_000  # rows formatted at once
+
+
+def _simulate_stream(a, spec, out: Path | None, truth_out: Path | None) -> int:
+    """``simulate -o -`` (CSV on stdout) and ``--realtime`` (rows paced to wall time, to stdout or
+    appended to a file): write_log's CSV, header first, flushed as it goes. A reader that goes away
+    (BrokenPipeError on stdout) ends it quietly, exit status 0."""
+    import time
+
+    from northbench.scenarios import generate
+    from northbench.scenarios.logwrite import CSV_HEADER, csv_rows
+
+    from .truthfile import truth_document, write_truth
+
+    if out is None:
+        raw = sys.stdout.buffer
+
+        def emit(text: str) -> None:
+            raw.write(text.encode("utf-8"))
+
+        flush = raw.flush
+    else:
+        try:
+            fh = open(out, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed below
+        except OSError as e:
+            raise CLIError(f"{out}: cannot write ({e.strerror or type(e).__name__}); expected a writable output path") from None
+        emit, flush = fh.write, fh.flush
+    try:
+        if a.realtime:  # the header at once: a follower started now sees the stream begin
+            emit(CSV_HEADER)
+            flush()
+        record, truth = generate(spec, a.seed)
+        doc = truth_document(truth, a.seed)
+        rows = csv_rows(record, frame=a.frame, increments=a.increments, path=out or "-")
+        if truth_out is not None:
+            write_truth(out, doc, truth_out)
+        if not a.realtime:
+            emit(CSV_HEADER)
+            for i in range(0, record.n, SIM_BATCH_ROWS):
+                emit(rows(i, min(record.n, i + SIM_BATCH_ROWS)))
+            flush()
+        else:
+            speed = a.speed if a.speed is not None else 1.0
+            t = record.time
+            start, i = time.monotonic(), 0
+            while i < record.n:
+                due = t[0] + (time.monotonic() - start) * speed  # the sample time reached on the wall clock
+                j = int(np.searchsorted(t, due, side="right"))
+                if j > i:
+                    j = min(j, i + SIM_BATCH_ROWS)
+                    emit(rows(i, j))
+                    flush()
+                    i = j
+                    continue
+                time.sleep(min(SIM_BATCH_S, max(SIM_MIN_SLEEP_S, (t[i] - due) / speed)))
+    except BrokenPipeError:  # the reader left (align --follow --until-sigma): not an error of ours
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush must not fail again
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+        return 0
+    finally:
+        if out is not None:
+            fh.close()
     if not a.quiet:
-        c0 = doc["crlb_heading_deg"]
+        where = str(out) if out is not None else "stdout"
+        also = f" and {truth_out}" if truth_out is not None else ""
         print(
-            f"wrote {out} ({record.n} samples, {record.duration:g} s at {spec.rate_hz:g} Hz) and {truth_path(out)}; "
-            f"heading {doc['heading0_deg']:.3f} deg, bound {('%.4f deg' % c0) if c0 is not None else 'unobservable'}"
+            f"wrote {where} ({record.n} samples, {record.duration:g} s at {spec.rate_hz:g} Hz){also}; {_heading_note(doc)}",
+            file=sys.stderr if out is None else sys.stdout,
         )
     return 0
 
@@ -236,7 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     s = sub.add_parser("simulate", help="simulate an IMU log and its truth (LOG.truth.json)")
-    s.add_argument("-o", "--output", required=True, help="output log path (.csv or .parquet)")
+    s.add_argument("-o", "--output", required=True, help="output log path (.csv or .parquet), or - for CSV on stdout (no truth file unless --truth)")
+    s.add_argument("--truth", metavar="PATH", help="write the truth JSON to PATH (default: LOG.truth.json beside the log; none with -o -)")
+    s.add_argument("--realtime", action="store_true", help="write the rows paced to wall-clock time (sample time / --speed), flushed as they go: a live source for align --follow")
+    s.add_argument("--speed", type=_float_in(1e-3, 1e6, "a speed factor"), help="with --realtime: seconds of data written per second of wall time (default 1)")
     s.add_argument("--spec", help="scenario spec TOML (a [scenario] table or top-level keys); flags override it")
     s.add_argument("--motion", help="static, carousel, maytag, random-yaw or profile")
     s.add_argument("--yaw-rate", type=float, help="carousel yaw rate, deg/s")

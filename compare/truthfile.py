@@ -45,7 +45,8 @@ def truth_document(truth: Truth, seed) -> dict:
     }
 
 
-def write_truth(log_path, doc: dict) -> Path:
-    p = truth_path(log_path)
+def write_truth(log_path, doc: dict, path=None) -> Path:
+    """Write ``doc`` to ``path``, by default beside the log (``truth_path(log_path)``)."""
+    p = Path(path) if path is not None else truth_path(log_path)
     atomic_write_text(p, json.dumps(doc, indent=2) + "\n")
     return p

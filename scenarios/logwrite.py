@@ -6,7 +6,9 @@ written through scenarios.atomic: a failed write leaves an existing file as it w
 
 from __future__ import annotations
 
+import io
 import os
+from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
@@ -25,7 +27,7 @@ from .logformat import (
 )
 from .record import ImuRecord
 
-__all__ = ["write_log"]
+__all__ = ["CSV_HEADER", "csv_rows", "write_log"]
 
 
 def _frame_for_write(record: ImuRecord, path, frame: str, increments: bool) -> pd.DataFrame:
@@ -57,9 +59,27 @@ def _frame_for_write(record: ImuRecord, path, frame: str, increments: bool) -> p
     return pd.DataFrame(cols, columns=list(COLUMNS))
 
 
-def _write_csv(df: pd.DataFrame, f) -> None:
+def _write_csv(df: pd.DataFrame, f, header: bool = True) -> None:
     # float_format=None: pandas writes the shortest repr of each float64, so reading back is bit-exact.
-    df.to_csv(f, index=False, na_rep="", float_format=None, lineterminator="\n")
+    df.to_csv(f, index=False, header=header, na_rep="", float_format=None, lineterminator="\n")
+
+
+CSV_HEADER = ",".join(COLUMNS) + "\n"  # the header line write_log writes to a CSV log
+
+
+def csv_rows(record: ImuRecord, *, frame: str = "FRD", increments: bool = False, path="-") -> Callable[[int, int], str]:
+    """The CSV text ``write_log`` writes, in pieces (a log written as it goes: ``simulate --realtime``):
+    a function ``(i, j)`` → the lines of rows i..j−1, without the header (``CSV_HEADER``). The header
+    and the pieces joined are write_log's CSV file, byte for byte. Bad arguments: LogError naming
+    ``path``."""
+    df = _frame_for_write(record, os.fspath(path), frame, increments)
+
+    def rows(i: int, j: int) -> str:
+        buf = io.StringIO()
+        _write_csv(df.iloc[i:j], buf, header=False)
+        return buf.getvalue()
+
+    return rows
 
 
 def _write_parquet(df: pd.DataFrame, f) -> None:
