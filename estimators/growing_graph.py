@@ -53,6 +53,7 @@ class GrowingFactors(SpatialFactors):
         super().__init__(bins, latitude, sensor, compensation)
         self._latitude, self._sensor = latitude, sensor
         self._buf = _Buffers()
+        self._forgotten = 0
         self._store(bins, self.levelling, first=True)
 
     def _store(self, bins: Bins, lev: Levelling, first: bool) -> None:
@@ -75,6 +76,12 @@ class GrowingFactors(SpatialFactors):
         whole.b_hat = self.levelling.b_hat
         self.levelling = whole
         self.zeroth = ZerothGyro(self.bins, self.omega)
+
+    def forget_before(self, k: int) -> None:
+        """Drop the gyro preintegrals of bins before k (their factors, already built, hold their own copies)."""
+        for i in range(self._forgotten, min(k, len(self._pims))):
+            self._pims[i] = None
+        self._forgotten = max(self._forgotten, k)
 
     def extend(self, new: Bins) -> None:
         """Append ``new``, whose node 0 is the record's last node (sample indices relative to it)."""

@@ -16,6 +16,17 @@ antipode of the true heading (the Earth-rate gradient vanishes there), so at che
 ``settle_sigma_deg``) the global search ``lm`` uses runs on the data so far (``lm.global_start``); if
 its heading is more than 3σ from ISAM2's, or it fits the graph better, the smoother is rebuilt from
 that solution. This is online: it uses only the data so far.
+
+Relinearisation (``relinearize_threshold``, rad): as the heading is refined every node's attitude moves
+with it, so a node is relinearised only when its estimate has left the linearisation point by more
+than the threshold; a tight threshold relinearises the whole graph at each small refinement, and the
+cost of an update then grows with the length of the record (benchmarks/RESULTS.md, "isam2
+relinearisation").
+
+Streaming (``follower``): ``ISAM2Pass`` is the same pass fed bin by bin (estimators.streaming). Once
+the heading has settled, a stream keeps the last ``stream_window_s`` of bins in the smoother (gtsam's
+IncrementalFixedLagSmoother marginalises older nodes; r_0 and the biases stay), so its memory and the
+cost of an update stay bounded over hours; None keeps every bin. A batch run keeps every bin.
 """
 
 from __future__ import annotations
@@ -30,14 +41,14 @@ from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_si
 from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
 from .preintegration import preintegrate
 from .rigid import RigidProblem
-from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
+from .spatial_graph import A, B, LEVEL_BLOCK, R, SpatialFactors
 from .growing_graph import GrowingFactors
 from .streaming import BinStream, Follower, Snapshot
 
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.4"
+    version = "1.5"
     models = ("spatial",)
     online = True
     family = "smoother"
@@ -52,6 +63,7 @@ class ISAM2Smoother(Estimator):
         "coarse_bin_s": P.COARSE_BIN_S,
         "extra_iterations": P.Interval(0, 100, integer=True),
         "update_bins": P.Interval(1, 10000, integer=True),
+        "stream_window_s": P.Interval(0.0, 1e9, open_lo=True, none_ok=True, unit="s"),
     }
     summary = "incremental smoother: gtsam ISAM2 over AHRSFactor preintegrals and levelling factors, updated as the bins arrive"
 
@@ -60,7 +72,7 @@ class ISAM2Smoother(Estimator):
         *,
         compensation="exact",
         bin_s=1.0,
-        relinearize_threshold=1e-3,
+        relinearize_threshold=5e-3,
         relinearize_skip=10,
         check_every_s=60.0,
         settle_sigma_deg=5.0,
@@ -68,6 +80,7 @@ class ISAM2Smoother(Estimator):
         coarse_bin_s=10.0,
         extra_iterations=2,
         update_bins=10,
+        stream_window_s=600.0,
     ):
         self.compensation = compensation
         self.bin_s = bin_s
@@ -79,13 +92,17 @@ class ISAM2Smoother(Estimator):
         self.coarse_bin_s = coarse_bin_s
         self.extra_iterations = extra_iterations
         self.update_bins = update_bins
+        self.stream_window_s = stream_window_s
 
-    def _new_isam(self) -> gtsam.ISAM2:
+    def _params(self) -> gtsam.ISAM2Params:
         p = gtsam.ISAM2Params()
         p.setFactorization("QR")
         p.setRelinearizeThreshold(self.relinearize_threshold)
         p.relinearizeSkip = max(1, int(self.relinearize_skip) // int(self.update_bins))  # relinearize_skip counts bins; ISAM2 counts updates
-        return gtsam.ISAM2(p)
+        return p
+
+    def _new_isam(self) -> gtsam.ISAM2:
+        return gtsam.ISAM2(self._params())
 
     def _factors(self, bins, latitude, sensor, growing: bool = False) -> SpatialFactors:
         return (GrowingFactors if growing else SpatialFactors)(bins, latitude, sensor, self.compensation)
@@ -122,8 +139,9 @@ class ISAM2Pass:
     answers at node k. ``coarse()`` returns the global search over the data so far; ``end`` is the
     record's last node when known (a batch run: the global check runs there too)."""
 
-    def __init__(self, est: ISAM2Smoother, F: SpatialFactors, coarse, end: int | None = None):
+    def __init__(self, est: ISAM2Smoother, F: SpatialFactors, coarse, end: int | None = None, new_isam=None):
         self.est, self.F, self.coarse, self.end = est, F, coarse, end
+        self.new_isam = new_isam or est._new_isam
         self.first = first = max(min(2, F.bins.K), 1)  # start once two levelling factors exist
         self.isam = self._rebuild(F.initial_values(F.level_attitude(0.0), np.zeros(3), first), first)
         self.settled = False
@@ -138,7 +156,7 @@ class ISAM2Pass:
 
     def _rebuild(self, values: gtsam.Values, k_end: int, graph=None) -> gtsam.ISAM2:
         """A fresh ISAM2 holding all factors up to node k_end (``graph``, built if not given), linearised at ``values``."""
-        isam = self.est._new_isam()
+        isam = self.new_isam()
         isam.update(self.F.graph(k_end) if graph is None else graph, values)
         self._level_from, self._partial = k_end, None
         return isam
@@ -252,12 +270,22 @@ class ISAM2Follower(Follower):
         if bins is not None:
             if self.run is None:
                 F = self.estimator._factors(bins, self.latitude, self.sensor, growing=True)
-                self.run = ISAM2Pass(self.estimator, F, self._coarse)
+                self.run = ISAM2Pass(self.estimator, F, self._coarse, new_isam=lambda: LaggedISAM2(self.estimator._params(), F))
             else:
                 self.run.F.extend(bins)
             self.run.advance(self.run.F.bins.K)
-        if self.run is not None and self.run.settled and self.raw is not None:
-            self.raw = None  # settled: the global search is not run again
+            if self.raw is None:  # settled: no full graph is built again
+                self.run.F.forget_before(self.run.k)
+        self._settle()
+
+    def _settle(self):
+        """Once settled the global search is not run again: the raw samples go, and the smoother keeps
+        ``stream_window_s`` of bins (older ones are marginalised; the initial attitude and the biases stay)."""
+        run = self.run
+        if run is not None and run.settled and self.raw is not None:
+            self.raw = None
+            if self.estimator.stream_window_s is not None:
+                run.isam.set_lag(float(self.estimator.stream_window_s))
 
     def nodes(self) -> int:
         return 0 if self.run is None else self.run.F.bins.K
@@ -275,10 +303,52 @@ class ISAM2Follower(Follower):
         k = run.F.bins.K
         run.advance(k, flush=True)
         h, s, h0, s0, b, bs = run.report(k)
-        if self.raw is not None and run.settled:
-            self.raw = None
+        self._settle()
         return Snapshot(float(run.F.bins.node_time[k]), float(wrap_angle(h)), float(s), float(wrap_angle(h0)), float(s0),
                         np.asarray(b, dtype=float), np.asarray(bs, dtype=float), {"settled": run.settled})
+
+
+class LaggedISAM2:
+    """gtsam's IncrementalFixedLagSmoother behind the ISAM2 calls ``ISAM2Pass`` makes. Each node r_k is
+    stamped with its time; r_0 and the biases are stamped with the newest time at every update, so they
+    are never old. ``set_lag(s)``: from the next update, nodes more than s behind the newest are
+    marginalised (no lag until then)."""
+
+    KEEP = (R(0), A, B)
+
+    def __init__(self, params: gtsam.ISAM2Params, F: SpatialFactors):
+        self.smoother = gtsam.IncrementalFixedLagSmoother(1e12, params)
+        self.F = F
+        self.t_newest = float(F.bins.node_time[0])
+
+    def set_lag(self, lag_s: float) -> None:
+        self.smoother.setSmootherLag(lag_s)
+
+    def update(self, graph=None, values=None, remove=None):
+        values = gtsam.Values() if values is None else values
+        stamps = {}
+        for key in values.keys():
+            if key not in self.KEEP:
+                t = float(self.F.bins.node_time[gtsam.symbolIndex(key)])
+                stamps[key] = t
+                self.t_newest = max(self.t_newest, t)
+        for key in self.KEEP:
+            if key in stamps or self.smoother.getLinearizationPoint().exists(key) or values.exists(key):
+                stamps[key] = self.t_newest
+        self.smoother.update(gtsam.NonlinearFactorGraph() if graph is None else graph, values, stamps, list(remove or []))
+        return self.smoother.getISAM2Result()
+
+    def calculateEstimate(self):
+        return self.smoother.calculateEstimate()
+
+    def calculateEstimateRot3(self, key):
+        return self.smoother.calculateEstimateRot3(key)
+
+    def calculateEstimateVector(self, key):
+        return self.smoother.calculateEstimateVector(key)
+
+    def marginalCovariance(self, key):
+        return self.smoother.marginalCovariance(key)
 
 
 def _joined(parts):
