@@ -129,29 +129,29 @@ def follow_command(a) -> int:
             with intr.compute():
                 snap, seen = follower.snapshot(), follower.nodes()
             for chunk in stream.chunks():
-                if not chunk.n:
-                    continue
-                t_data = float(chunk.time[-1])
-                want = t_data >= next_update
-                with intr.compute():
-                    follower.push(chunk)
-                    if follower.nodes() == seen or not (want or a.until_sigma is not None):
+                # with --until-sigma every node is looked at: the chunk goes in node by node
+                for piece in _pieces(chunk, follower) if a.until_sigma is not None else (chunk,):
+                    t_data = float(piece.time[-1])
+                    want = t_data >= next_update
+                    with intr.compute():
+                        follower.push(piece)
+                        if follower.nodes() == seen or not (want or a.until_sigma is not None):
+                            continue
+                        snap, seen = follower.snapshot(), follower.nodes()
+                    if snap is None:
                         continue
-                    snap, seen = follower.snapshot(), follower.nodes()
-                if snap is None:
-                    continue
-                last = document(snap)
-                if want:
-                    while next_update <= t_data:
-                        next_update += a.every
-                    _emit(a, last)
-                    shown_at = last["time_s"]
-                sigma = last["heading_sigma_deg"]
-                if a.until_sigma is not None and sigma is not None and sigma <= a.until_sigma:
-                    if a.json_lines and shown_at != last["time_s"]:
+                    last = document(snap)
+                    if want:
+                        while next_update <= t_data:
+                            next_update += a.every
                         _emit(a, last)
-                    print(json.dumps(last), flush=True)
-                    return 0
+                        shown_at = last["time_s"]
+                    sigma = last["heading_sigma_deg"]
+                    if a.until_sigma is not None and sigma is not None and sigma <= a.until_sigma:
+                        if a.json_lines and shown_at != last["time_s"]:
+                            _emit(a, last)
+                        print(json.dumps(last), flush=True)
+                        return 0
         except LogError as err:
             fault = err
         except KeyboardInterrupt:
@@ -179,6 +179,17 @@ def follow_command(a) -> int:
         print(f"northbench: the heading 1-sigma did not reach {a.until_sigma:g} deg before the end of {source}", file=sys.stderr, flush=True)
         return EXIT_NOT_REACHED
     return 0
+
+
+def _pieces(chunk, follower):
+    """``chunk`` cut where the follower completes a bin."""
+    from northbench.scenarios.record import ImuRecord
+
+    i = 0
+    while i < chunk.n:
+        j = min(chunk.n, i + follower.to_next_node())
+        yield ImuRecord(chunk.time[i:j], chunk.gyro[i:j], chunk.accel[i:j], chunk.gyro_axes, chunk.accel_axes, chunk.meta)
+        i = j
 
 
 def _emit(a, res: dict) -> None:

@@ -29,12 +29,9 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, rts_smoother
 
-from northbench.scenarios.units import wrap_angle
-
 from . import params as P
-from .base import Estimate, EstimateBuilder, Estimator, Problem, resolve_model
+from .base import Estimate, EstimateBuilder, Estimator, Problem
 from .filter_models import (
-    Bank,
     PlanarModel,
     SpatialModel,
     check_params,
@@ -46,7 +43,6 @@ from .filter_models import (
     run_bank,
     symmetrise,
 )
-from .streaming import BinStream, Follower, Snapshot
 
 
 HEADING_HYPOTHESES = 8  # Gaussian-sum components for a wide initial-heading prior (see filter_models.run_bank)
@@ -214,54 +210,6 @@ class _FilterBase(Estimator):
         """(new_step(model, ψ, σ) → a filter, component_report(filter, k)) of this filter."""
         raise NotImplementedError
 
-    def follower(self, latitude: float, sensor, first):
-        """The filter on a stream opening with ``first`` (see estimators.streaming)."""
-        return FilterFollower(self, latitude, sensor, first)
-
-
-class FilterFollower(Follower):
-    """A filter bank run as the bins arrive: ``Bank.advance`` over models that hold only the bins not yet run."""
-
-    def __init__(self, est: _FilterBase, latitude: float, sensor, first):
-        super().__init__(est)
-        check_params(est.compensation, est.bin_s, est.process_noise_scale)
-        self.latitude, self.sensor = latitude, sensor
-        self.cls = PlanarModel if resolve_model(first, est.model) == "planar" else SpatialModel
-        self.new_step, self.component_report = est._stepping()
-        self.stream = BinStream(first, float(est.bin_s))
-        self.bank = None
-        self._advance()
-
-    def _preintegrate(self, record):
-        return self.cls.preintegrate(record, self.sensor, float(self.estimator.bin_s), self.latitude)
-
-    def _advance(self):
-        bins = self.stream.take(self._preintegrate)
-        if bins is None:
-            return
-        est = self.estimator
-        if self.bank is None:
-            psi0, s0 = resolve_initial_heading(est.initial_heading_deg, est.initial_heading_sigma_deg)
-            mdl = self.cls(bins, self.latitude, self.sensor, est.compensation, psi0, s0, float(est.process_noise_scale))
-            self.bank = Bank(mdl, heading_hypotheses_for(est, mdl), self.new_step, self.component_report)
-        else:
-            self.bank.model.set_bins(bins, self.bank.model.K)
-        self.bank.advance(self.bank.model.K)
-
-    def nodes(self) -> int:
-        return 0 if self.bank is None else self.bank.k
-
-    def _push(self, chunk):
-        self.stream.push(chunk)
-        self._advance()
-
-    def _snapshot(self):
-        if self.bank is None or self.bank.k < 1:
-            return None
-        h, s, h0, s0, b, bs = self.bank.report()
-        return Snapshot(self.bank.model.node_time(self.bank.k), float(wrap_angle(h)), s, float(wrap_angle(h0)), s0,
-                        np.asarray(b, dtype=float), np.asarray(bs, dtype=float), self.bank.summary())
-
 
 def heading_hypotheses_for(est, mdl):
     n = est.heading_hypotheses
@@ -286,7 +234,6 @@ class EKFRTS(_FilterBase):
     name = "ekf-rts"
     online = False
     summary = "EKF forward pass then filterpy's RTS smoother over the stored error states: smoothing linearised once"
-    follower = None  # the RTS pass runs over the whole prefix at every answer: batch only
 
     def _align(self, problem: Problem) -> Estimate:
         def report(st, k):

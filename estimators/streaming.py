@@ -1,7 +1,8 @@
 """The streaming side of the estimator contract: samples pushed in chunks, an answer at any moment.
 
 An online estimator (``online = True``) that can be streamed has a method
-``follower(latitude, sensor, first) -> Follower``: ``first`` is the opening window of the stream (an
+``follower(latitude, sensor, first) -> Follower`` (the built-in ones have theirs in
+``estimators.followers``, outside the batch estimators' code): ``first`` is the opening window of the stream (an
 ``ImuRecord``, FRD, rad/s, m/s², already checked as a log is), later samples arrive through
 ``Follower.push(chunk)``, and ``Follower.snapshot()`` answers "heading, σ, initial heading, σ, gyro
 bias, σ" at the last complete bin node. The answer equals the batch ``align`` on the same prefix of
@@ -73,6 +74,10 @@ class BinStream:
             self.n_held += chunk.n
             self.t_last = float(chunk.time[-1])
 
+    def to_next_node(self) -> int:
+        """Samples still needed to complete the next bin."""
+        return self.m - (self.n_held - 1) % self.m
+
     def held(self) -> ImuRecord:
         """The samples held (from the last complete node on), as a record."""
         if len(self._t) > 1:
@@ -123,6 +128,12 @@ class Follower:
         """How many bin nodes the estimator has taken in (a new answer exists only when this grows)."""
         raise NotImplementedError
 
+    def to_next_node(self) -> int:
+        """Samples still needed before the next answer (push at most this many to see every node);
+        a follower without a ``BinStream`` in ``self.stream`` is fed sample by sample."""
+        stream = getattr(self, "stream", None)
+        return stream.to_next_node() if isinstance(stream, BinStream) else 1
+
     def _push(self, chunk: ImuRecord) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -130,9 +141,33 @@ class Follower:
         raise NotImplementedError
 
 
+# built-in estimator class → its follower class (module:name references, imported when used)
+BUILTIN_FOLLOWERS = {
+    "northbench.estimators.ekf:EKF": "northbench.estimators.followers:FilterFollower",
+    "northbench.estimators.ukf:UKF": "northbench.estimators.followers:FilterFollower",
+    "northbench.estimators.iekf:IEKF": "northbench.estimators.followers:FilterFollower",
+    "northbench.estimators.isam2:ISAM2Smoother": "northbench.estimators.followers:ISAM2Follower",
+}
+
+
+def _follower_class(estimator: Estimator):
+    """The follower factory of ``estimator``: its own ``follower`` method, else a built-in's; None if neither."""
+    own = getattr(estimator, "follower", None)
+    if callable(own):
+        return own
+    ref = BUILTIN_FOLLOWERS.get(f"{type(estimator).__module__}:{type(estimator).__qualname__}")
+    if ref is None:
+        return None
+    import importlib
+
+    mod, _, name = ref.partition(":")
+    cls = getattr(importlib.import_module(mod), name)
+    return lambda latitude, sensor, first: cls(estimator, latitude, sensor, first)
+
+
 def streamable(estimator: Estimator) -> str | None:
     """None if ``estimator`` can be streamed, else the one-line reason it cannot."""
-    if callable(getattr(estimator, "follower", None)) and getattr(estimator, "online", False):
+    if getattr(estimator, "online", False) and _follower_class(estimator) is not None:
         return None
     kind = "a batch estimator: it solves once on a finished record" if not getattr(estimator, "online", False) else "online but offers no follower"
     return f"{estimator.name!r} is {kind}; stream with an online estimator (isam2, ekf, ukf or iekf), or run align on the finished file"
@@ -162,4 +197,4 @@ def make_follower(estimator: Estimator, latitude: float, sensor, first: ImuRecor
     if why:
         raise UnsupportedInput(why)
     check_stream(estimator, first, latitude)
-    return estimator.follower(float(latitude), sensor.prior(), first)
+    return _follower_class(estimator)(float(latitude), sensor.prior(), first)

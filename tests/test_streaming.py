@@ -170,7 +170,8 @@ def test_the_growing_graph_is_the_graph_of_the_concatenated_bins(comp):
 
 def test_the_kit_judges_a_follower_against_the_batch_run_and_catches_one_that_drifts():
     from northbench.estimators.checks import all_checks, check_streaming
-    from northbench.estimators.ekf import EKF, FilterFollower
+    from northbench.estimators.ekf import EKF
+    from northbench.estimators.followers import FilterFollower
 
     assert check_streaming in all_checks(registry.make("ekf"))
     assert check_streaming not in all_checks(registry.make("lm"))
