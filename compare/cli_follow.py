@@ -3,7 +3,8 @@
 The opening ``--warmup`` seconds are checked as a whole log is (scenarios.logstream); the noise model
 comes from ``--grade``/``--noise`` or is measured on that window. Then every complete bin goes into the
 estimator's follower (estimators.streaming) as it arrives; every ``--every`` seconds of data a status
-line (or, with ``--json-lines``, one JSON object with the keys of ``align --json``) reports heading ± σ.
+line (or, with ``--json-lines``, one JSON object with the keys of ``align --json``; with ``--json``
+nothing but the final object) reports heading ± σ.
 ``--until-sigma`` stops as soon as the heading σ reaches it and prints the final JSON. End of input or
 SIGINT prints the last estimate and exits 0; bad data mid-stream print the estimate so far, then the
 one-line error naming the line, and exit 2.
@@ -129,8 +130,13 @@ def follow_command(a) -> int:
             with intr.compute():
                 snap, seen = follower.snapshot(), follower.nodes()
             for chunk in stream.chunks():
-                # with --until-sigma every node is looked at: the chunk goes in node by node
-                for piece in _pieces(chunk, follower) if a.until_sigma is not None else (chunk,):
+                i = 0
+                while i < chunk.n:  # the chunk goes in up to the next update time, then to the node after it
+                    j = i + follower.to_next_node()
+                    if a.until_sigma is None:  # (with --until-sigma every node is looked at)
+                        k = int(np.searchsorted(chunk.time, next_update))
+                        j = k if k > i else j
+                    piece, i = _part(chunk, i, min(j, chunk.n)), min(j, chunk.n)
                     t_data = float(piece.time[-1])
                     want = t_data >= next_update
                     with intr.compute():
@@ -181,19 +187,16 @@ def follow_command(a) -> int:
     return 0
 
 
-def _pieces(chunk, follower):
-    """``chunk`` cut where the follower completes a bin."""
+def _part(chunk, i: int, j: int):
     from northbench.scenarios.record import ImuRecord
 
-    i = 0
-    while i < chunk.n:
-        j = min(chunk.n, i + follower.to_next_node())
-        yield ImuRecord(chunk.time[i:j], chunk.gyro[i:j], chunk.accel[i:j], chunk.gyro_axes, chunk.accel_axes, chunk.meta)
-        i = j
+    if i == 0 and j == chunk.n:
+        return chunk
+    return ImuRecord(chunk.time[i:j], chunk.gyro[i:j], chunk.accel[i:j], chunk.gyro_axes, chunk.accel_axes, chunk.meta)
 
 
 def _emit(a, res: dict) -> None:
     if a.json_lines:
         print(json.dumps(res), flush=True)
-    else:
+    elif not a.json:  # --json: one object at the end, nothing before it
         print(_status(res), flush=True)
