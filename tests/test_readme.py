@@ -38,7 +38,7 @@ def test_ci_runs_the_readme_test_command():
     assert test_cmd in ci, "the README's test command must be what .ci/run runs"
 
 
-@pytest.mark.parametrize("section", ["## Two commands on a fresh machine", "## Align your own log", "## Writing an estimator plug-in"])
+@pytest.mark.parametrize("section", ["## Two commands on a fresh machine", "## Align your own log", "## Live: align a running IMU", "## Writing an estimator plug-in"])
 def test_readme_sections(section):
     assert section in README
 
