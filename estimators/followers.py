@@ -84,7 +84,9 @@ class ISAM2Follower(Follower):
         self._advance()
 
     def _coarse(self):
-        t_end = self.run.F.bins.node_time[self.run.k] if self.run is not None else None
+        """The global search over the data up to the last node in the graph (it looks only at the data up
+        to each check, as the batch run's search over the whole record does)."""
+        t_end = float(self.run.F.bins.node_time[-1])
         if self.raw is not None and (self._search is None or self._search_end != t_end):
             rec = _joined(self.raw).head(t_end)
             est = self.estimator
