@@ -58,12 +58,9 @@ def _align_sensor(a, record):
     return m
 
 
-def align_command(a) -> int:
+def align_estimator(a):
+    """(name, estimator) from align's options: --latitude checked, --estimator, --bin, --compensation."""
     from northbench.estimators import registry
-    from northbench.estimators.base import UnsupportedInput
-    from northbench.estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
-    from northbench.scenarios import plausibility
-    from northbench.scenarios.logio import read_log
 
     if abs(a.latitude) > MAX_LATITUDE_DEG:
         raise CLIError(f"align: --latitude {a.latitude:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg")
@@ -76,6 +73,16 @@ def align_command(a) -> int:
     est = registry.make(name, **params)
     if "bin_s" in est.get_params() and a.bin is not None and not (0.01 <= a.bin <= 60):
         raise CLIError(f"align: --bin {a.bin:g}: expected a bin length in [0.01, 60] s")
+    return name, est
+
+
+def align_command(a) -> int:
+    from northbench.estimators.base import UnsupportedInput
+    from northbench.estimators.deadline import DeadlineExceeded, expected_seconds, run_deadline
+    from northbench.scenarios import plausibility
+    from northbench.scenarios.logio import read_log
+
+    name, est = align_estimator(a)
     record = read_log(
         a.log, frame=a.frame, increments=a.increments, gyro_units=a.gyro_units,
         time_units=a.time_units, allow_long=a.allow_long, on_warning=_warn,

@@ -18,8 +18,8 @@ import sys
 
 import numpy as np
 
-from .cli import _POLE, EXIT_USAGE, MAX_LATITUDE_DEG, CLIError
-from .cli_align import _align_sensor, _warn, print_text, result_document
+from .cli import EXIT_USAGE, CLIError
+from .cli_align import _align_sensor, _warn, align_estimator, print_text, result_document
 
 EXIT_NOT_REACHED = 1  # --until-sigma: the stream ended (or was interrupted) before the σ was reached
 CONVERGED_DEG = 1.0  # the status line says "determined" once the initial-heading 1σ is below this
@@ -84,23 +84,14 @@ class _Computing:
 
 
 def follow_command(a) -> int:
-    from northbench.estimators import registry
     from northbench.estimators.base import UnsupportedInput
     from northbench.estimators.streaming import make_follower, streamable
     from northbench.scenarios.logformat import LogError
     from northbench.scenarios.logstream import LogStream
 
-    if abs(a.latitude) > MAX_LATITUDE_DEG:
-        raise CLIError(f"align: --latitude {a.latitude:g}: {_POLE}; expected |latitude| <= {MAX_LATITUDE_DEG:g} deg")
     if a.idle is not None and a.follow == "-":
         raise CLIError("align: --idle applies to a followed file; stdin ends at end of input")
-    params = {}
-    if a.bin is not None:
-        params["bin_s"] = a.bin
-    if a.compensation is not None:
-        params["compensation"] = a.compensation
-    name = a.estimator or registry.DEFAULT
-    est = registry.make(name, **params)
+    name, est = align_estimator(a)
     why = streamable(est)
     if why:
         raise CLIError(f"align --follow: {why}")

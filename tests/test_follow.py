@@ -111,13 +111,14 @@ def test_sigint_prints_the_last_estimate_and_exits_cleanly():
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     prod.stdout.close()
     seen = [fol.stdout.readline() for _ in range(2)]  # two updates: it is running
+    time.sleep(0.5)  # ≈ 10 s of data at 20×: bins beyond the last update
     fol.send_signal(signal.SIGINT)
     out, err = fol.communicate(timeout=60)
     prod.wait(timeout=30)
     assert fol.returncode == 0, err
     assert "Traceback" not in err
-    last = json.loads(out.splitlines()[-1])
-    assert last["time_s"] >= json.loads(seen[-1])["time_s"]
+    last = json.loads(out.splitlines()[-1])  # the estimate at the interrupt, after the last update shown
+    assert last["time_s"] > json.loads(seen[-1])["time_s"]
 
 
 def test_batch_only_estimators_are_refused_in_one_line(log):
