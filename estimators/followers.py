@@ -103,8 +103,8 @@ class ISAM2Follower(Follower):
             else:
                 self.run.F.extend(bins)
             self.run.advance(self.run.F.bins.K)
-            if self.raw is None:  # settled: no full graph is built again
-                self.run.F.forget_before(self.run.k)
+            if self.raw is None:  # settled: no full graph is built again; the next factors need the bins
+                self.run.F.forget_before(self.run._level_from)  # from the levelling block being filled on
         self._settle()
 
     def _settle(self):

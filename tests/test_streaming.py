@@ -192,3 +192,31 @@ def test_the_kit_judges_a_follower_against_the_batch_run_and_catches_one_that_dr
 
     with pytest.raises(AssertionError, match="initial heading .* differs from the batch run"):
         check_streaming(DriftingEKF())
+
+
+def test_a_long_isam2_stream_that_marginalises_and_drops_old_bins_still_answers_as_the_batch_run():
+    rec, s, lat = _case("carousel", duration=1500.0)
+    f = make_follower(registry.make("isam2", stream_window_s=300.0), lat, s, _slice(rec, 0, 1000))
+    i = 1000
+    while i < rec.n:
+        j = min(rec.n, i + 1500)
+        f.push(_slice(rec, i, j))
+        i = j
+        if (i // 1500) % 20 == 0:
+            f.snapshot()
+    snap = f.snapshot()
+    assert f.run.F._buf.base["dt"] > 900  # the bins before the window really were dropped
+    assert f.run.isam.smoother.smootherLag() == 300.0
+    b = registry.make("isam2").align(rec, lat, s)
+    assert abs(snap.initial_heading - b.initial_heading[-1]) <= ISAM2_TOL_SIGMA * b.initial_heading_sigma[-1]
+    assert abs(np.angle(np.exp(1j * (snap.heading - b.heading[-1])))) <= ISAM2_TOL_SIGMA * b.heading_sigma[-1]
+    assert abs(snap.initial_heading_sigma / b.initial_heading_sigma[-1] - 1.0) <= ISAM2_TOL_SIGMA
+
+
+def test_a_window_reads_record_nodes_and_refuses_dropped_ones():
+    from northbench.estimators.growing_graph import Window
+
+    w = Window(np.arange(10.0, 20.0), 10)  # rows of nodes 10..19
+    assert w[12] == 12.0 and w[-1] == 19.0 and list(w[15:17]) == [15.0, 16.0] and w.size == 20
+    with pytest.raises(IndexError, match="dropped"):
+        w[9]
