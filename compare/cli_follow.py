@@ -145,9 +145,8 @@ def follow_command(a) -> int:
                         shown_at = last["time_s"]
                     sigma = last["heading_sigma_deg"]
                     if a.until_sigma is not None and sigma is not None and sigma <= a.until_sigma:
-                        if a.json_lines and shown_at != last["time_s"]:
-                            _emit(a, last)
-                        print(json.dumps(last), flush=True)
+                        if not (a.json_lines and shown_at == last["time_s"]):  # (a JSON line already says it)
+                            print(json.dumps(last), flush=True)
                         return 0
         except LogError as err:
             fault = err
@@ -163,11 +162,12 @@ def follow_command(a) -> int:
         if fault is not None:
             raise CLIError(str(fault)) from None
         raise CLIError(f"{source}: the stream ended before the first complete bin; nothing estimated")
-    if a.json_lines and shown_at != last["time_s"]:
-        _emit(a, last)
-    if a.json or a.until_sigma is not None:
+    if a.json_lines:
+        if shown_at != last["time_s"]:
+            _emit(a, last)
+    elif a.json or a.until_sigma is not None:
         print(json.dumps(last), flush=True)
-    elif not a.json_lines:
+    else:
         print_text(source, last)
     if fault is not None:
         print(f"northbench: error: {' '.join(str(fault).split())}", file=sys.stderr, flush=True)

@@ -67,7 +67,8 @@ def test_until_sigma_stops_the_follower_at_the_first_node_that_reaches_it_throug
     final = lines[-1]
     assert final["time_s"] == pytest.approx(first, abs=1e-9)
     assert final["heading_sigma_deg"] <= target
-    assert all(x["heading_sigma_deg"] > target for x in lines[:-2])  # no earlier update had reached it
+    assert all(x["heading_sigma_deg"] > target for x in lines[:-1])  # no earlier update had reached it
+    assert len({x["time_s"] for x in lines}) == len(lines)  # each answer once
     assert wall < 240.0 / 40.0 + 3.0  # it stopped before the producer would have finished
     assert "Traceback" not in fol.stderr
 
