@@ -133,10 +133,10 @@ def test_batch_only_estimators_are_refused_in_one_line(log):
 
 def test_a_file_being_written_is_tailed_until_idle(tmp_path):
     p = tmp_path / "live.csv"
-    prod = subprocess.Popen(NB + SIM + ["--duration", "120", "-o", str(p), "--realtime", "--speed", "60", "-q"], env=_env())
+    prod = subprocess.Popen(NB + SIM + ["--duration", "60", "-o", str(p), "--realtime", "--speed", "60", "-q"], env=_env())
     fol = subprocess.run(["timeout", "60"] + NB + ["align", "--follow", str(p), "--latitude", "45", "--grade", "tactical", "--estimator", "ekf",
-                                                   "--json-lines", "--every", "30", "--idle", "3"], capture_output=True, text=True, env=_env())
+                                                   "--json-lines", "--every", "20", "--idle", "2"], capture_output=True, text=True, env=_env())
     assert prod.wait(timeout=30) == 0
     assert fol.returncode == 0, fol.stderr
     times = [json.loads(x)["time_s"] for x in fol.stdout.splitlines()]
-    assert times[:3] == [30.0, 60.0, 90.0] and times[-1] == 120.0  # every update, to the last node written
+    assert times == [20.0, 40.0, 60.0]  # every update, to the last node written
