@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from .cli import EXIT_USAGE, CLIError
+from .cli import EXIT_USAGE, CLIError, _one_line
 from .cli_align import _align_sensor, _warn, align_estimator, print_text, result_document
 
 EXIT_NOT_REACHED = 1  # --until-sigma: the stream ended (or was interrupted) before the σ was reached
@@ -80,12 +80,83 @@ class _Computing:
     def __exit__(self, *exc):
         self.owner.computing = False
         if self.owner.pending and exc[0] is None:
+            self.owner.pending = False
             raise KeyboardInterrupt
+
+
+class _Stopped(Exception):
+    """--until-sigma reached: the answer that reached it has been printed."""
+
+
+class _Session:
+    """The answers of one follow run: status lines or JSON lines every --every s of data, --until-sigma."""
+
+    def __init__(self, a, name, est, sensor, source, t0: float, noise_from: str):
+        self.a, self.name, self.est, self.sensor, self.source = a, name, est, sensor, source
+        self.noise_from = noise_from
+        self.next_update = t0 + a.every
+        self.last = None  # the last answer, as a document
+        self.shown_at = None  # data time of the last answer printed
+        self.seen = -1  # the follower's node count at the last answer
+
+    def document(self, snap) -> dict:
+        doc = result_document(self.a, self.name, self.est, snap.last(), self.sensor, 0.0, False)
+        doc["noise_model"]["from"] = self.noise_from
+        return doc
+
+    def answer(self, follower, t_data: float, final: bool = False) -> None:
+        """Take the follower's answer if it has a new one that is due (an --every mark passed, --until-sigma
+        polling, or the end); print what is due; raise _Stopped once --until-sigma is reached."""
+        a = self.a
+        due = not final and t_data >= self.next_update  # (the final answer is printed by close)
+        if follower.nodes() == self.seen or not (due or a.until_sigma is not None or final):
+            return
+        poll = a.until_sigma is not None and not (due or final)
+        snap = follower.snapshot(cheap=poll)
+        if snap is None:
+            return
+        doc = self.document(snap)
+        sigma = doc["heading_sigma_deg"]
+        reached = a.until_sigma is not None and sigma is not None and sigma <= a.until_sigma
+        if poll and reached:  # a polled answer: confirmed by a full one before it is acted on
+            snap = follower.snapshot()
+            doc = self.document(snap)
+            sigma = doc["heading_sigma_deg"]
+            reached = sigma is not None and sigma <= a.until_sigma
+        self.last, self.seen = doc, follower.nodes()
+        if due:
+            while self.next_update <= t_data:
+                self.next_update += a.every
+        if due or (reached and a.json_lines):
+            self._print(doc)
+        if reached:
+            if not a.json_lines:
+                print(json.dumps(doc), flush=True)
+            raise _Stopped
+
+    def _print(self, doc: dict) -> None:
+        if self.a.json_lines:
+            print(json.dumps(doc), flush=True)
+        elif not self.a.json:  # --json: one object at the end, nothing before it
+            print(_status(doc), flush=True)
+        self.shown_at = doc["time_s"]
+
+    def close(self) -> None:
+        """The last answer, once: as a JSON line, the final JSON (--json, --until-sigma) or text."""
+        a, doc = self.a, self.last
+        if a.json_lines:
+            if self.shown_at != doc["time_s"]:
+                self._print(doc)
+        elif a.json or a.until_sigma is not None:
+            print(json.dumps(doc), flush=True)
+        else:
+            print_text(self.source, doc)
 
 
 def follow_command(a) -> int:
     from northbench.estimators.base import UnsupportedInput
     from northbench.estimators.streaming import make_follower, streamable
+    from northbench.scenarios import plausibility
     from northbench.scenarios.logformat import LogError
     from northbench.scenarios.logstream import LogStream
 
@@ -95,6 +166,9 @@ def follow_command(a) -> int:
     why = streamable(est)
     if why:
         raise CLIError(f"align --follow: {why}")
+    if est.get_params().get("compensation") == "zeroth":
+        raise CLIError("align --follow: --compensation zeroth is not followed live: its integration term (turn rate x bin / 2) "
+                       "is judged on the whole record (align LOG does); use --compensation exact")
     stream = LogStream(
         a.follow, frame=a.frame, increments=a.increments, gyro_units=a.gyro_units, time_units=a.time_units,
         warmup_s=a.warmup, idle_s=a.idle, on_warning=_warn,
@@ -102,80 +176,158 @@ def follow_command(a) -> int:
     source = stream.name
     first = stream.first()  # a LogError here is a one-line refusal (compare.cli), nothing estimated yet
     sensor = _align_sensor(a, first)
+    if a.grade or a.gyro_bias_sigma is not None:  # a stated bias bound: the gyros must show the Earth rate (as align)
+        for f in plausibility.check_earth_rate(first.time, first.gyro, first.gyro_axes, sensor.gyro.bias_sigma, sensor.gyro.noise_density):
+            raise CLIError(f"{source}: {f.message}")
     try:
         follower = make_follower(est, np.radians(a.latitude), sensor, first)
     except UnsupportedInput as err:
         raise CLIError(f"{source}: {name}: {err}") from None
-    comp = est.get_params().get("compensation")
-    model_err = None if comp == "zeroth" else 0.0  # (the zeroth-order term needs the whole record: not estimated live)
-
-    def document(snap):
-        return result_document(a, name, est, snap.last(), sensor, model_err or 0.0, False) | {"model_error_deg": model_err}
-
-    last = None  # the last answer, as a document
-    shown_at = None
-    next_update = float(first.time[0]) + a.every
+    if getattr(a, "noise", None) or a.grade:
+        noise_from = f"noise file {a.noise}" if getattr(a, "noise", None) else f"grade {a.grade}"
+    else:
+        noise_from = f"white noise measured on the first {first.duration:.3g} s of the stream; default bias priors"
+    if a.gyro_arw is not None or a.gyro_bias_sigma is not None:
+        noise_from += " with --gyro-arw/--gyro-bias-sigma overrides"
+    session = _Session(a, name, est, sensor, source, float(first.time[0]), noise_from)
+    checks = _DataChecks(a, first, sensor, source, stream)
     fault = None
+    ended = False  # the input ended (not interrupted, not stopped)
     with _Interrupt() as intr:
         try:
             with intr.compute():
-                snap, seen = follower.snapshot(), follower.nodes()
+                session.answer(follower, float(first.time[-1]))
             for chunk in stream.chunks():
                 i = 0
                 while i < chunk.n:  # the chunk goes in up to the next update time, then to the node after it
-                    j = i + follower.to_next_node()
+                    j = i + follower.to_next_node(checks.pending())
                     if a.until_sigma is None:  # (with --until-sigma every node is looked at)
-                        k = int(np.searchsorted(chunk.time, next_update))
+                        k = int(np.searchsorted(chunk.time, session.next_update))
                         j = k if k > i else j
                     piece, i = _part(chunk, i, min(j, chunk.n)), min(j, chunk.n)
-                    t_data = float(piece.time[-1])
-                    want = t_data >= next_update
                     with intr.compute():
-                        follower.push(piece)
-                        if follower.nodes() == seen or not (want or a.until_sigma is not None):
-                            continue
-                        snap, seen = follower.snapshot(), follower.nodes()
-                    if snap is None:
-                        continue
-                    last = document(snap)
-                    if want:
-                        while next_update <= t_data:
-                            next_update += a.every
-                        _emit(a, last)
-                        shown_at = last["time_s"]
-                    sigma = last["heading_sigma_deg"]
-                    if a.until_sigma is not None and sigma is not None and sigma <= a.until_sigma:
-                        if not (a.json_lines and shown_at == last["time_s"]):  # (a JSON line already says it)
-                            print(json.dumps(last), flush=True)
-                        return 0
-        except LogError as err:
+                        for ok, last in checks.feed(piece):  # (held back until its block has passed)
+                            _push(follower, ok, session, f"{source} line {stream.line_of(last)}", name)
+            with intr.compute():
+                for ok, last in checks.feed(None, final=True):
+                    _push(follower, ok, session, f"{source} line {stream.line_of(last)}", name)
+            ended = True
+        except _Stopped:
+            return 0
+        except _DataRefused as err:
+            raise CLIError(str(err)) from None
+        except (LogError, _EstimatorFault) as err:
             fault = err
         except KeyboardInterrupt:
             pass
         finally:
             stream.close()
-        with intr.compute():
-            snap = follower.snapshot()
-        if snap is not None:
-            last = document(snap)
-    if last is None:
+        if not isinstance(fault, _EstimatorFault):
+            try:
+                with intr.compute():
+                    follower.finish()  # the data up to here are valid: the short last bin goes in, as align does
+                    session.answer(follower, float("inf"), final=True)
+            except _Stopped:
+                return 0
+            except KeyboardInterrupt:
+                pass
+    if session.last is None:
         if fault is not None:
             raise CLIError(str(fault)) from None
         raise CLIError(f"{source}: the stream ended before the first complete bin; nothing estimated")
-    if a.json_lines:
-        if shown_at != last["time_s"]:
-            _emit(a, last)
-    elif a.json or a.until_sigma is not None:
-        print(json.dumps(last), flush=True)
-    else:
-        print_text(source, last)
+    session.close()
     if fault is not None:
         print(f"northbench: error: {' '.join(str(fault).split())}", file=sys.stderr, flush=True)
         return EXIT_USAGE
-    if a.until_sigma is not None:  # the data ended first
-        print(f"northbench: the heading 1-sigma did not reach {a.until_sigma:g} deg before the end of {source}", file=sys.stderr, flush=True)
+    if a.until_sigma is not None:
+        why = "before the end of " + source if ended else "before the interrupt"
+        print(f"northbench: the heading 1-sigma did not reach {a.until_sigma:g} deg {why}", file=sys.stderr, flush=True)
         return EXIT_NOT_REACHED
     return 0
+
+
+def _push(follower, piece, session, where: str, name: str) -> None:
+    """``piece`` into the follower, then the answer if one is due; an estimator failure names ``where``."""
+    try:
+        follower.push(piece)
+        session.answer(follower, float(piece.time[-1]))
+    except (_Stopped, KeyboardInterrupt):
+        raise
+    except Exception as err:  # the estimator failed on these data: keep what it knew
+        raise _EstimatorFault(f"{where} (t={float(piece.time[-1]):.6g} s): {name} failed on the data so far "
+                              f"({_one_line(err)}); the estimate before is kept") from None
+
+
+class _EstimatorFault(Exception):
+    """The estimator raised on the data pushed: the message names the input line and the data time."""
+
+
+class _DataRefused(Exception):
+    """The stream's data contradict what they claim (as align refuses a log): no estimate is valid."""
+
+
+class _DataChecks:
+    """What ``align`` checks on a whole log and a line-by-line reader cannot. The accelerometer magnitude:
+    each ``BLOCK_S`` of data is held back until the median of its ``MAGNITUDE_WINDOW_S`` means is found
+    within ``ACCEL_BAND``, so the estimator never sees a block that fails. With a stated bias bound, the
+    gyros must show the Earth rate over the first ``EARTH_RATE_S`` (a refusal, as align's)."""
+
+    BLOCK_S = 1.0
+    EARTH_RATE_S = 120.0
+
+    def __init__(self, a, first, sensor, source, stream):
+        self.source, self.stream = source, stream
+        self.accel_axes = np.asarray(first.accel_axes)
+        self.dt = float(first.dt)
+        self.earth = bool((a.grade or a.gyro_bias_sigma is not None) and all(first.gyro_axes))
+        self.sensor = sensor
+        self.t0 = float(first.time[0])
+        self.held: list = []
+        self.released = first.n  # samples given to the estimator (the warm-up's first)
+        self.gyro_t: list | None = [first.time]
+        self.gyro: list | None = [first.gyro]
+
+    def pending(self) -> int:
+        """Samples held back, not yet given to the estimator."""
+        return sum(p.n for p in self.held)
+
+    def feed(self, piece, final: bool = False) -> list:
+        """(piece, index of its last sample in the stream) of the pieces that passed, in order (``piece`` may
+        be held back until its block is complete)."""
+        if piece is not None:
+            self.held.append(piece)
+        n = sum(p.n for p in self.held)
+        if not self.held or (n * self.dt < self.BLOCK_S and not final):
+            return []
+        out, self.held = self.held, []
+        last = out[-1]
+        if self.accel_axes.any():
+            from northbench.scenarios.logio import ACCEL_BAND, MAGNITUDE_WINDOW_S
+
+            f = np.concatenate([np.where(self.accel_axes, p.accel, 0.0) for p in out])
+            m = max(1, min(f.shape[0], int(round(MAGNITUDE_WINDOW_S / self.dt))))
+            k = f.shape[0] // m
+            med = float(np.median(np.linalg.norm(f[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
+            if not ACCEL_BAND[0] <= med <= ACCEL_BAND[1]:
+                raise _EstimatorFault(
+                    f"{self.source} line {self.stream.line_of(self.released + n - 1)} (t={float(last.time[-1]):.6g} s): accelerometer "
+                    f"magnitude {med:.4g} m/s² over the last {n * self.dt:.3g} s, far from g ≈ 9.8 m/s² (expected median |f| within "
+                    f"[{ACCEL_BAND[0]:g}, {ACCEL_BAND[1]:g}]); the estimate before is kept")
+        if self.earth and self.gyro is not None:
+            self.gyro_t += [p.time for p in out]
+            self.gyro += [p.gyro for p in out]
+            if final or float(last.time[-1]) - self.t0 >= self.EARTH_RATE_S:
+                from northbench.scenarios import plausibility
+
+                t, g = np.concatenate(self.gyro_t), np.concatenate(self.gyro)
+                self.gyro_t = self.gyro = None  # checked once, on the first EARTH_RATE_S (or all there is)
+                for f in plausibility.check_earth_rate(t, g, (True, True, True), self.sensor.gyro.bias_sigma, self.sensor.gyro.noise_density):
+                    raise _DataRefused(f"{self.source} (first {t[-1] - t[0]:.3g} s): {f.message}")
+        done = []
+        for p in out:
+            self.released += p.n
+            done.append((p, self.released - 1))
+        return done
 
 
 def _part(chunk, i: int, j: int):
@@ -184,10 +336,3 @@ def _part(chunk, i: int, j: int):
     if i == 0 and j == chunk.n:
         return chunk
     return ImuRecord(chunk.time[i:j], chunk.gyro[i:j], chunk.accel[i:j], chunk.gyro_axes, chunk.accel_axes, chunk.meta)
-
-
-def _emit(a, res: dict) -> None:
-    if a.json_lines:
-        print(json.dumps(res), flush=True)
-    elif not a.json:  # --json: one object at the end, nothing before it
-        print(_status(res), flush=True)

@@ -344,6 +344,9 @@ def check_streaming(estimator: Estimator):
             snap = f.snapshot()
             assert snap is not None, f"{who}: no answer after {rec.time[j - 1] - rec.time[0]:.1f} s of data"
             assert rec.time[0] < snap.time <= rec.time[j - 1] + 1e-9, f"{who}: answer at t={snap.time} outside the data pushed"
+            bin_s = f.estimator.get_params().get("bin_s") if hasattr(f, "estimator") else None
+            if isinstance(bin_s, (int, float)):  # the answer is at the last complete bin node, not an older one
+                assert rec.time[j - 1] - snap.time < bin_s + 1e-9, f"{who}: answer at t={snap.time:.6g} s lags the data pushed (to {rec.time[j - 1]:.6g} s) by more than a bin"
             k = int(np.searchsorted(rec.time, snap.time + 1e-9))
             b = _instance_for(estimator, tr, case).align(part(0, k), tr.latitude, tr.sensor)
             for what, x, y, s in (("heading", snap.heading, b.heading[-1], b.heading_sigma[-1]),

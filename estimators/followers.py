@@ -40,8 +40,8 @@ class FilterFollower(Follower):
     def _preintegrate(self, record):
         return self.cls.preintegrate(record, self.sensor, float(self.estimator.bin_s), self.latitude)
 
-    def _advance(self):
-        bins = self.stream.take(self._preintegrate)
+    def _advance(self, final: bool = False):
+        bins = self.stream.take(self._preintegrate, final)
         if bins is None:
             return
         est = self.estimator
@@ -60,7 +60,10 @@ class FilterFollower(Follower):
         self.stream.push(chunk)
         self._advance()
 
-    def _snapshot(self):
+    def _finish(self):
+        self._advance(final=True)
+
+    def _snapshot(self, cheap: bool = False):
         if self.bank is None or self.bank.k < 1:
             return None
         h, s, h0, s0, b, bs = self.bank.report()
@@ -94,8 +97,8 @@ class ISAM2Follower(Follower):
             self._search_end = t_end
         return self._search
 
-    def _advance(self):
-        bins = self.stream.take(lambda rec: self.estimator._preintegrate(rec, self.sensor))
+    def _advance(self, final: bool = False):
+        bins = self.stream.take(lambda rec: self.estimator._preintegrate(rec, self.sensor), final)
         if bins is not None:
             if self.run is None:
                 F = self.estimator._factors(bins, self.latitude, self.sensor, GrowingFactors)
@@ -125,12 +128,17 @@ class ISAM2Follower(Follower):
             self.raw.append(chunk)
         self._advance()
 
-    def _snapshot(self):
+    def _finish(self):
+        self._advance(final=True)
+
+    def _snapshot(self, cheap: bool = False):
         run = self.run
         if run is None:
             return None
         k = run.F.bins.K
         run.advance(k, flush=True)
+        if cheap and not run.settled and run.checked_at >= 0 and run.F.bins.node_time[k] - run.F.bins.node_time[run.checked_at] < self.estimator.check_every_s:
+            run.checked_at = k  # polled: no global check before this answer (one ran within check_every_s)
         h, s, h0, s0, b, bs = run.report(k)
         self._settle()
         return Snapshot(float(run.F.bins.node_time[k]), float(wrap_angle(h)), float(s), float(wrap_angle(h0)), float(s0),

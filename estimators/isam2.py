@@ -34,7 +34,6 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise

@@ -17,6 +17,7 @@ whole record, so the bins of a stream are the bins of the record.
 from __future__ import annotations
 
 import time as _time
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -55,7 +56,8 @@ class Snapshot:
 
 
 class BinStream:
-    """Samples in, complete bins out (``take``), holding only the samples of the bin being filled."""
+    """Samples in, complete bins out (``take``), holding the samples of the bin being filled (and of the
+    last bin handed out, for the short last bin a finished record ends with: ``take(final=True)``)."""
 
     def __init__(self, first: ImuRecord, bin_s: float):
         self.dt = float(first.dt)  # the sample period of the opening window fixes the bin layout
@@ -65,6 +67,7 @@ class BinStream:
         self._t, self._g, self._a = [first.time], [first.gyro], [first.accel]
         self.n_held = first.n
         self.t_last = float(first.time[-1])
+        self._prev = None  # the last bin handed out (its samples from its start node), for take(final=True)
 
     def push(self, chunk: ImuRecord) -> None:
         if chunk.n:
@@ -74,32 +77,75 @@ class BinStream:
             self.n_held += chunk.n
             self.t_last = float(chunk.time[-1])
 
-    def to_next_node(self) -> int:
-        """Samples still needed to complete the next bin."""
-        return self.m - (self.n_held - 1) % self.m
+    def to_next_node(self, pending: int = 0) -> int:
+        """Samples still needed to complete the next bin, after ``pending`` more."""
+        return self.m - (self.n_held + pending - 1) % self.m
+
+    def _record(self, t, g, a) -> ImuRecord:
+        rec = ImuRecord(t, g, a, self.gyro_axes, self.accel_axes, dict(self.meta))
+        rec.__dict__["dt"] = self.dt  # (cached property) the stream's period, so a slice bins as the record does
+        return rec
 
     def held(self) -> ImuRecord:
         """The samples held (from the last complete node on), as a record."""
         if len(self._t) > 1:
             self._t, self._g, self._a = [np.concatenate(self._t)], [np.concatenate(self._g)], [np.concatenate(self._a)]
-        rec = ImuRecord(self._t[0], self._g[0], self._a[0], self.gyro_axes, self.accel_axes, dict(self.meta))
-        rec.__dict__["dt"] = self.dt  # (cached property) the stream's period, so the slice bins as the record does
-        return rec
+        return self._record(self._t[0], self._g[0], self._a[0])
 
-    def take(self, preintegrate: Callable[[ImuRecord], Bins]) -> Bins | None:
-        """The complete bins held (None if there is none yet); keeps the samples from their last node on."""
+    def take(self, preintegrate: Callable[[ImuRecord], Bins], final: bool = False) -> Bins | None:
+        """The complete bins held (None if there is none yet); keeps the samples from their last node on.
+        ``final``: the record has ended — also the short last bin from the last node to the last sample,
+        as a record's last bin is (``preintegration.node_indices``)."""
         j = (self.n_held - 1) // self.m
-        if j < 1:
-            return None
+        if j >= 1:
+            rec = self.held()
+            n = j * self.m + 1
+            bins = preintegrate(self._record(rec.time[:n], rec.gyro[:n], rec.accel[:n]))
+            k = n - 1
+            self._prev = (rec.time[k - self.m : n].copy(), rec.gyro[k - self.m : n].copy(), rec.accel[k - self.m : n].copy())
+            self._t, self._g, self._a = [rec.time[k:].copy()], [rec.gyro[k:].copy()], [rec.accel[k:].copy()]
+            self.n_held -= k
+            if not final or self.n_held < 2:
+                return bins
+            return _concat_bins(bins, self._last_bin(preintegrate))
+        if final and self.n_held >= 2 and self._prev is not None:
+            return self._last_bin(preintegrate)
+        return None
+
+    def _last_bin(self, preintegrate) -> Bins:
+        """The short bin from the last node to the last sample: the last complete bin and it, preintegrated
+        together as the end of a record (the short one alone may be shorter than a bin, which
+        preintegration refuses), less the complete one."""
         rec = self.held()
-        n = j * self.m + 1
-        part = ImuRecord(rec.time[:n], rec.gyro[:n], rec.accel[:n], rec.gyro_axes, rec.accel_axes, rec.meta)
-        part.__dict__["dt"] = self.dt
-        bins = preintegrate(part)
-        k = n - 1
-        self._t, self._g, self._a = [rec.time[k:].copy()], [rec.gyro[k:].copy()], [rec.accel[k:].copy()]
-        self.n_held = self.n_held - k
-        return bins
+        pt, pg, pa = self._prev
+        both = preintegrate(self._record(np.concatenate([pt, rec.time[1:]]), np.concatenate([pg, rec.gyro[1:]]), np.concatenate([pa, rec.accel[1:]])))
+        self._t, self._g, self._a = [rec.time[-1:].copy()], [rec.gyro[-1:].copy()], [rec.accel[-1:].copy()]
+        self.n_held = 1
+        return _bins_from(both, both.K - 1)
+
+
+def _bins_from(b: Bins, k: int) -> Bins:
+    """Bins k… of ``b`` (node k becomes node 0)."""
+    out = {}
+    for f in dataclasses.fields(Bins):
+        v = getattr(b, f.name)
+        out[f.name] = v if f.name in ("bias_hat", "gyro_axes") or v is None else v[k:]
+    out["node_index"] = out["node_index"] - out["node_index"][0]  # sample indices from the new node 0
+    return Bins(**out)
+
+
+def _concat_bins(a: Bins, b: Bins) -> Bins:
+    """``a`` then ``b`` (b's node 0 is a's last node)."""
+    out = {}
+    for f in dataclasses.fields(Bins):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name in ("bias_hat", "gyro_axes") or x is None:
+            out[f.name] = x
+        elif f.name in ("node_time", "node_index"):
+            out[f.name] = np.concatenate([x, y[1:] + (x[-1] - y[0] if f.name == "node_index" else 0.0)])
+        else:
+            out[f.name] = np.concatenate([x, y])
+    return Bins(**out)
 
 
 class Follower:
@@ -116,23 +162,37 @@ class Follower:
         finally:
             self.wall += _time.perf_counter() - t
 
-    def snapshot(self) -> Snapshot | None:
-        """The answer at the last complete bin node; None before the first one."""
+    def snapshot(self, cheap: bool = False) -> Snapshot | None:
+        """The answer at the last complete bin node; None before the first one. ``cheap``: a follower may
+        skip work that only guards the answer (a smoother's global check run recently) — for polling a
+        threshold, confirmed by a full snapshot before it is acted on."""
         t = _time.perf_counter()
         try:
-            return self._snapshot()
+            return self._snapshot(cheap) if cheap else self._snapshot()
         finally:
             self.wall += _time.perf_counter() - t
+
+    def finish(self) -> None:
+        """The record has ended: take in the short last bin (from the last node to the last sample), as
+        the batch run on the same record does. Nothing may be pushed after this."""
+        t = _time.perf_counter()
+        try:
+            self._finish()
+        finally:
+            self.wall += _time.perf_counter() - t
+
+    def _finish(self) -> None:  # a follower without a short last bin answers at its last complete node
+        return None
 
     def nodes(self) -> int:
         """How many bin nodes the estimator has taken in (a new answer exists only when this grows)."""
         raise NotImplementedError
 
-    def to_next_node(self) -> int:
-        """Samples still needed before the next answer (push at most this many to see every node);
-        a follower without a ``BinStream`` in ``self.stream`` is fed sample by sample."""
+    def to_next_node(self, pending: int = 0) -> int:
+        """Samples still needed before the next answer, after ``pending`` more (push at most this many to
+        see every node); a follower without a ``BinStream`` in ``self.stream`` is fed sample by sample."""
         stream = getattr(self, "stream", None)
-        return stream.to_next_node() if isinstance(stream, BinStream) else 1
+        return stream.to_next_node(pending) if isinstance(stream, BinStream) else 1
 
     def _push(self, chunk: ImuRecord) -> None:  # pragma: no cover - abstract
         raise NotImplementedError

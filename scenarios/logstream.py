@@ -285,10 +285,16 @@ class LogStream:
 
     def _take(self, limit: int) -> tuple[bytes, int]:
         """Up to ``limit`` complete lines from the buffer (ending with LF) and their first line
-        number; at the end of input an unterminated last line counts as complete."""
+        number; at the end of stdin an unterminated last line counts as complete (a followed file's, at
+        idle, is dropped with a warning: its writer stopped inside it)."""
         buf = self._buf
         if self._eof and buf and not buf.endswith(b"\n"):
-            buf = self._buf = buf + b"\n"
+            if self._tail:  # a followed file gone idle mid-line: its writer stopped inside a row, not after it
+                line = self._line + buf.count(b"\n")
+                self._warn(f"line {line}: an unfinished last line when the file went idle; not used")
+                buf = self._buf = buf[: buf.rfind(b"\n") + 1]
+            else:
+                buf = self._buf = buf + b"\n"
         count = buf.count(b"\n")
         if count == 0:
             return b"", self._line

@@ -140,3 +140,17 @@ def test_a_file_being_written_is_tailed_until_idle(tmp_path):
     assert fol.returncode == 0, fol.stderr
     times = [json.loads(x)["time_s"] for x in fol.stdout.splitlines()]
     assert times == [20.0, 40.0, 60.0]  # every update, to the last node written
+
+
+def test_data_that_align_refuses_are_refused_mid_stream_too(log, tmp_path):
+    text = log.read_text().splitlines(keepends=True)
+    zero_g = text[:3001] + [",".join(x.split(",")[:4] + ["0.0", "0.0", "0.0"]) + "\n" for x in text[3001:]]  # accelerometers dead after 30 s
+    p = tmp_path / "zero_g.csv"
+    p.write_text("".join(zero_g))
+    with open(p, "rb") as f:
+        r = subprocess.run(NB + FOLLOW + ["--estimator", "ekf", "--json"], stdin=f, capture_output=True, text=True, timeout=120, env=_env())
+    assert r.returncode == 2 and "accelerometer magnitude" in r.stderr and "Traceback" not in r.stderr
+    assert json.loads(r.stdout)["time_s"] <= 30.0  # the estimate before the dead accelerometers, not after
+    with open(log, "rb") as f:
+        r = subprocess.run(NB + FOLLOW + ["--compensation", "zeroth"], stdin=f, capture_output=True, text=True, timeout=60, env=_env())
+    assert r.returncode == 2 and "zeroth" in r.stderr and not r.stdout

@@ -220,3 +220,23 @@ def test_a_window_reads_record_nodes_and_refuses_dropped_ones():
     assert w[12] == 12.0 and w[-1] == 19.0 and list(w[15:17]) == [15.0, 16.0] and w.size == 20
     with pytest.raises(IndexError, match="dropped"):
         w[9]
+
+
+@pytest.mark.parametrize("name,tol_sigma", [("ekf", None), ("ukf", None), ("isam2", ISAM2_TOL_SIGMA)])
+def test_a_finished_stream_takes_in_its_short_last_bin_as_the_batch_run_does(name, tol_sigma):
+    rec, s, lat = _case("carousel")
+    end = 240 * 100 - 37  # the record ends 0.37 s into a 0.7-s bin
+    rec = _slice(rec, 0, end)
+    f = make_follower(registry.make(name, bin_s=0.7), lat, s, _slice(rec, 0, 1000))
+    for i in range(1000, rec.n, 777):
+        f.push(_slice(rec, i, min(rec.n, i + 777)))
+    f.finish()
+    snap = f.snapshot()
+    b = registry.make(name, bin_s=0.7).align(rec, lat, s)
+    assert snap.time == pytest.approx(rec.time[-1], abs=1e-12)
+    d0 = abs(np.angle(np.exp(1j * (snap.initial_heading - b.initial_heading[-1]))))
+    d1 = abs(np.angle(np.exp(1j * (snap.heading - b.heading[-1]))))
+    if tol_sigma is None:
+        assert d0 <= FILTER_TOL_RAD and d1 <= FILTER_TOL_RAD, (d0, d1)
+    else:
+        assert d0 <= tol_sigma * b.initial_heading_sigma[-1] and d1 <= tol_sigma * b.heading_sigma[-1], (d0, d1)
