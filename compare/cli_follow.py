@@ -54,11 +54,14 @@ class _Interrupt:
         self._old = None
 
     def __enter__(self):
-        self._old = signal.signal(signal.SIGINT, self._handler)
+        self._old = signal.getsignal(signal.SIGINT)
+        if self._old is not signal.SIG_IGN:  # (a job started with SIGINT ignored keeps ignoring it)
+            signal.signal(signal.SIGINT, self._handler)
         return self
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self._old)
+        if self._old is not signal.SIG_IGN:
+            signal.signal(signal.SIGINT, self._old)
 
     def _handler(self, signum, frame):
         if self.computing:

@@ -29,6 +29,11 @@ SIM = ["simulate", "--motion", "carousel", "--grade", "tactical", "--latitude", 
 FOLLOW = ["align", "--follow", "-", "--latitude", "45", "--grade", "tactical"]
 
 
+def _default_sigint():
+    """In the child: SIGINT as a terminal delivers it (a test run as a background job inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _env():
     return {**os.environ, "PYTHONWARNINGS": "ignore"}
 
@@ -109,7 +114,8 @@ def test_bad_data_mid_stream_keep_the_estimate_so_far_and_exit_2_naming_the_line
 def test_sigint_prints_the_last_estimate_and_exits_cleanly():
     prod = subprocess.Popen(NB + SIM + ["--duration", "600", "-o", "-", "--realtime", "--speed", "20"], stdout=subprocess.PIPE, env=_env())
     fol = subprocess.Popen(NB + FOLLOW + ["--estimator", "isam2", "--json-lines", "--every", "10"], stdin=prod.stdout,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+                           preexec_fn=_default_sigint)
     prod.stdout.close()
     seen = [fol.stdout.readline() for _ in range(2)]  # two updates: it is running
     time.sleep(0.5)  # ≈ 10 s of data at 20×: bins beyond the last update

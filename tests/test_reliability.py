@@ -127,19 +127,16 @@ def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY.format(runs=30))
+    out = tmp_path / "res"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    for runs in (30, 300):  # a loaded machine may finish 30 before the signal: then a longer campaign
-        p = tmp_path / f"tiny{runs}.toml"
-        p.write_text(TINY.format(runs=runs))
-        out = tmp_path / f"res{runs}"
-        proc = subprocess.Popen([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],
-                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None and not ((out / "tiny").exists() and any((out / "tiny").glob("*.parquet"))):
-            time.sleep(0.02)
-        if proc.poll() is None:
-            break
-        proc.communicate()
+    proc = subprocess.Popen([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as from a terminal (a background job inherits it ignored)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not ((out / "tiny").exists() and any((out / "tiny").glob("*.parquet"))):
+        time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
