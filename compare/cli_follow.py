@@ -1,13 +1,14 @@
 """``northbench align --follow SOURCE``: live alignment on a CSV stream (stdin or a file being written).
 
 The opening ``--warmup`` seconds are checked as a whole log is (scenarios.logstream); the noise model
-comes from ``--grade``/``--noise`` or is measured on that window. Then every complete bin goes into the
-estimator's follower (estimators.streaming) as it arrives; every ``--every`` seconds of data a status
-line (or, with ``--json-lines``, one JSON object with the keys of ``align --json``; with ``--json``
-nothing but the final object) reports heading ± σ.
-``--until-sigma`` stops as soon as the heading σ reaches it and prints the final JSON. End of input or
-SIGINT prints the last estimate and exits 0; bad data mid-stream print the estimate so far, then the
-one-line error naming the line, and exit 2.
+comes from ``--grade``/``--noise`` or is measured on that window. Later data reach the estimator's
+follower (estimators.streaming) a second at a time, once ``_DataChecks`` has found them plausible (what
+``align`` checks on a whole log). Every ``--every`` seconds of data a status line (or, with
+``--json-lines``, one JSON object with the keys of ``align --json``; with ``--json`` nothing but the
+final object) reports heading ± σ. ``--until-sigma`` stops as soon as the heading σ reaches it and
+prints that answer as JSON (exit 1 if the data end or SIGINT comes first). End of input or SIGINT
+prints the last estimate and exits 0; bad data or an estimator failure mid-stream print the estimate
+so far, then the one-line error naming the line, and exit 2.
 """
 
 from __future__ import annotations
@@ -228,6 +229,12 @@ def follow_command(a) -> int:
         if not isinstance(fault, _EstimatorFault):
             try:
                 with intr.compute():
+                    if not ended:  # interrupted or a bad line: the samples held back for their check go in first
+                        try:
+                            for ok, last in checks.feed(None, final=True):
+                                _push(follower, ok, session, f"{source} line {stream.line_of(last)}", name)
+                        except (_EstimatorFault, _DataRefused):
+                            pass  # (they fail their check: the estimate stays as it was)
                     follower.finish()  # the data up to here are valid: the short last bin goes in, as align does
                     session.answer(follower, float("inf"), final=True)
             except _Stopped:
