@@ -2,12 +2,13 @@
 
 An online estimator (``online = True``) that can be streamed has a method
 ``follower(latitude, sensor, first) -> Follower`` (the built-in ones have theirs in
-``estimators.followers``, outside the batch estimators' code): ``first`` is the opening window of the stream (an
-``ImuRecord``, FRD, rad/s, m/s², already checked as a log is), later samples arrive through
-``Follower.push(chunk)``, and ``Follower.snapshot()`` answers "heading, σ, initial heading, σ, gyro
-bias, σ" at the last complete bin node. The answer equals the batch ``align`` on the same prefix of
-the record (the samples up to that node): the filters run the very same steps, the smoother the same
-graph. A batch-only estimator has no follower; ``make_follower`` refuses it with the reason.
+``estimators.followers``, outside the batch estimators' code). ``first`` is the opening window of the
+stream (an ``ImuRecord``, FRD, rad/s, m/s², already checked as a log is); later samples arrive through
+``Follower.push(chunk)``; ``Follower.snapshot()`` answers "heading, σ, initial heading, σ, gyro bias,
+σ" at the last complete bin node; ``Follower.finish()`` ends the record (its short last bin goes in).
+The answer equals the batch ``align`` on the same prefix of the record (the samples up to that node):
+the filters run the very same steps, the smoother the same graph. A batch-only estimator has no
+follower; ``make_follower`` refuses it with the reason.
 
 ``BinStream`` holds the samples of the bin being filled and hands out complete bins: the nodes are
 every ``round(bin_s/dt)`` samples from the first, as ``preintegration.node_indices`` lays them on a
@@ -16,8 +17,8 @@ whole record, so the bins of a stream are the bins of the record.
 
 from __future__ import annotations
 
-import time as _time
 import dataclasses
+import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
