@@ -111,11 +111,12 @@ def align_command(a) -> int:
     return 0
 
 
-def result_document(a, name: str, est, last: dict, sensor, model_err: float, static_refused: bool = False) -> dict:
+def result_document(a, name: str, est, last: dict, sensor, model_err: float, static_refused: bool = False,
+                    measured_on: str = "the log") -> dict:
     """The answer of ``align`` as a JSON-able dict (degrees, deg/h); ``last`` as ``Estimate.last()``.
 
     model_err (deg): a known model error, added to the σ root-sum-square; static_refused: a static-only
-    estimator saw the platform turn."""
+    estimator saw the platform turn; measured_on: what a measured noise model was measured on."""
     from northbench.estimators import registry
     from northbench.scenarios import units as u
 
@@ -151,7 +152,7 @@ def result_document(a, name: str, est, last: dict, sensor, model_err: float, sta
         "message": msg,
         "params": {k: v for k, v in est.get_params().items()},
         "sensor": sensor.name,
-        "noise_model": _noise_model_doc(a, sensor),
+        "noise_model": _noise_model_doc(a, sensor, measured_on),
         "model_error_deg": model_err,
     }
 
@@ -189,8 +190,9 @@ def _warn(msg: str) -> None:
     print(f"northbench: warning: {' '.join(str(msg).split())}", file=sys.stderr, flush=True)
 
 
-def _noise_model_doc(a, sensor) -> dict:
-    """Which noise model align used and where it came from (edge units, scenarios/noisefile.py schema)."""
+def _noise_model_doc(a, sensor, measured_on: str = "the log") -> dict:
+    """Which noise model align used and where it came from (edge units, scenarios/noisefile.py schema);
+    ``measured_on``: the data the white noise was measured on when neither --noise nor --grade is given."""
     from northbench.scenarios.noisefile import from_sensor_model
 
     if getattr(a, "noise", None):
@@ -198,7 +200,7 @@ def _noise_model_doc(a, sensor) -> dict:
     elif a.grade:
         origin = f"grade {a.grade}"
     else:
-        origin = "white noise measured from the log; default bias priors"
+        origin = f"white noise measured from {measured_on}; default bias priors"
     if a.gyro_arw is not None or a.gyro_bias_sigma is not None:
         origin += " with --gyro-arw/--gyro-bias-sigma overrides"
     nm = from_sensor_model(sensor)

@@ -95,18 +95,16 @@ class _Stopped(Exception):
 class _Session:
     """The answers of one follow run: status lines or JSON lines every --every s of data, --until-sigma."""
 
-    def __init__(self, a, name, est, sensor, source, t0: float, noise_from: str):
+    def __init__(self, a, name, est, sensor, source, t0: float, measured_on: str):
         self.a, self.name, self.est, self.sensor, self.source = a, name, est, sensor, source
-        self.noise_from = noise_from
+        self.measured_on = measured_on  # what a measured noise model was measured on
         self.next_update = t0 + a.every
         self.last = None  # the last answer, as a document
         self.shown_at = None  # data time of the last answer printed
         self.seen = -1  # the follower's node count at the last answer
 
     def document(self, snap) -> dict:
-        doc = result_document(self.a, self.name, self.est, snap.last(), self.sensor, 0.0, False)
-        doc["noise_model"]["from"] = self.noise_from
-        return doc
+        return result_document(self.a, self.name, self.est, snap.last(), self.sensor, 0.0, False, self.measured_on)
 
     def answer(self, follower, t_data: float, final: bool = False) -> None:
         """Take the follower's answer if it has a new one that is due (an --every mark passed, --until-sigma
@@ -187,13 +185,7 @@ def follow_command(a) -> int:
         follower = make_follower(est, np.radians(a.latitude), sensor, first)
     except UnsupportedInput as err:
         raise CLIError(f"{source}: {name}: {err}") from None
-    if getattr(a, "noise", None) or a.grade:
-        noise_from = f"noise file {a.noise}" if getattr(a, "noise", None) else f"grade {a.grade}"
-    else:
-        noise_from = f"white noise measured on the first {first.duration:.3g} s of the stream; default bias priors"
-    if a.gyro_arw is not None or a.gyro_bias_sigma is not None:
-        noise_from += " with --gyro-arw/--gyro-bias-sigma overrides"
-    session = _Session(a, name, est, sensor, source, float(first.time[0]), noise_from)
+    session = _Session(a, name, est, sensor, source, float(first.time[0]), f"the first {first.duration:.3g} s of the stream")
     checks = _DataChecks(a, first, sensor, source, stream)
     fault = None
     ended = False  # the input ended (not interrupted, not stopped)
@@ -312,12 +304,10 @@ class _DataChecks:
         out, self.held = self.held, []
         last = out[-1]
         if self.accel_axes.any():
-            from northbench.scenarios.logio import ACCEL_BAND, MAGNITUDE_WINDOW_S
+            from northbench.scenarios.logio import ACCEL_BAND, MAGNITUDE_WINDOW_S, median_window_magnitude
 
             f = np.concatenate([np.where(self.accel_axes, p.accel, 0.0) for p in out])
-            m = max(1, min(f.shape[0], int(round(MAGNITUDE_WINDOW_S / self.dt))))
-            k = f.shape[0] // m
-            med = float(np.median(np.linalg.norm(f[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
+            med = median_window_magnitude(f, max(1, min(f.shape[0], int(round(MAGNITUDE_WINDOW_S / self.dt)))))
             if not ACCEL_BAND[0] <= med <= ACCEL_BAND[1]:
                 raise _EstimatorFault(
                     f"{self.source} line {self.stream.line_of(self.released + n - 1)} (t={float(last.time[-1]):.6g} s): accelerometer "

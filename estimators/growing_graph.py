@@ -16,9 +16,9 @@ import numpy as np
 
 from .preintegration import Bins
 from .spatial_graph import Levelling, SpatialFactors, ZerothGyro
+from .streaming import NODE_FIELDS, RECORD_FIELDS
 
-_NODE_FIELDS = ("node_time", "node_index")  # (K+1,)
-_BIN_FIELDS = tuple(f.name for f in fields(Bins) if f.name not in _NODE_FIELDS + ("bias_hat", "gyro_axes"))
+_BIN_FIELDS = tuple(f.name for f in fields(Bins) if f.name not in NODE_FIELDS + RECORD_FIELDS)
 _LEVEL_FIELDS = ("P", "g", "u", "Pf", "PM", "PG", "sigma")
 TRIM_STEP = 256  # nodes dropped at a time by forget_before
 
@@ -109,7 +109,7 @@ class GrowingFactors(SpatialFactors):
 
     def _store(self, bins: Bins, lev: Levelling, first: bool) -> None:
         buf = self._buf
-        for name in _NODE_FIELDS:
+        for name in NODE_FIELDS:
             a = getattr(bins, name)
             buf.append(name, a if first else a[1:])  # a segment's node 0 is the record's last node
         for name in _BIN_FIELDS:
@@ -121,7 +121,7 @@ class GrowingFactors(SpatialFactors):
     def _views(self) -> None:
         buf = self._buf
         self.bins = Bins(
-            **{n: buf.view(n) for n in _NODE_FIELDS + _BIN_FIELDS},
+            **{n: buf.view(n) for n in NODE_FIELDS + _BIN_FIELDS},
             bias_hat=self.bins.bias_hat,
             gyro_axes=self.bins.gyro_axes,
         )

@@ -125,12 +125,16 @@ class BinStream:
         return _bins_from(both, both.K - 1)
 
 
+NODE_FIELDS = ("node_time", "node_index")  # Bins fields per node (K+1 entries)
+RECORD_FIELDS = ("bias_hat", "gyro_axes")  # Bins fields of the whole record (not per bin)
+
+
 def _bins_from(b: Bins, k: int) -> Bins:
     """Bins k… of ``b`` (node k becomes node 0)."""
     out = {}
     for f in dataclasses.fields(Bins):
         v = getattr(b, f.name)
-        out[f.name] = v if f.name in ("bias_hat", "gyro_axes") or v is None else v[k:]
+        out[f.name] = v if f.name in RECORD_FIELDS or v is None else v[k:]
     out["node_index"] = out["node_index"] - out["node_index"][0]  # sample indices from the new node 0
     return Bins(**out)
 
@@ -140,9 +144,9 @@ def _concat_bins(a: Bins, b: Bins) -> Bins:
     out = {}
     for f in dataclasses.fields(Bins):
         x, y = getattr(a, f.name), getattr(b, f.name)
-        if f.name in ("bias_hat", "gyro_axes") or x is None:
+        if f.name in RECORD_FIELDS or x is None:
             out[f.name] = x
-        elif f.name in ("node_time", "node_index"):
+        elif f.name in NODE_FIELDS:
             out[f.name] = np.concatenate([x, y[1:] + (x[-1] - y[0] if f.name == "node_index" else 0.0)])
         else:
             out[f.name] = np.concatenate([x, y])

@@ -71,6 +71,13 @@ ACCEL_BAND = (7.8, 11.8)  # m/s²: plausible median |f| (of window means)
 MAGNITUDE_WINDOW_S = 0.5  # s: the window over which |f| is averaged before the band is checked
 
 
+def median_window_magnitude(f: np.ndarray, m: int) -> float:
+    """Median over windows of ``m`` samples of |window mean| of (n, 3) vectors (the trailing part of a
+    window is left out): vibration averages out of a window, gravity does not."""
+    k = f.shape[0] // m
+    return float(np.median(np.linalg.norm(f[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
+
+
 class LogWarning(UserWarning):
     """An IMU log is readable but unusual (see ``scenarios.plausibility``); one-line message."""
 
@@ -344,8 +351,7 @@ def _check_table(spath, names, get, n, opts: _Options, warn, fmt: str) -> ImuRec
             # |mean f| over windows of ~MAGNITUDE_WINDOW_S: vibration averages out, gravity does not
             dt_med = float(np.median(np.diff(time))) if time.size > 1 else 1.0
             m = int(max(1, min(ap.shape[0] // 10, round(MAGNITUDE_WINDOW_S / dt_med) if dt_med > 0 else 1)))
-            k = ap.shape[0] // m
-            fmed = float(np.median(np.linalg.norm(ap[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
+            fmed = median_window_magnitude(ap, m)
         accel_ok = not any(accel_axes) or ACCEL_BAND[0] <= fmed <= ACCEL_BAND[1]
         far = (
             f"columns {acc_cols}: accelerometer magnitude {fmed:.4g} m/s² far from g ≈ 9.8 m/s² "
