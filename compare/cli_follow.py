@@ -158,7 +158,6 @@ class _Session:
 def follow_command(a) -> int:
     from northbench.estimators.base import UnsupportedInput
     from northbench.estimators.streaming import make_follower, streamable
-    from northbench.scenarios import plausibility
     from northbench.scenarios.logformat import LogError
     from northbench.scenarios.logstream import LogStream
 
@@ -178,15 +177,16 @@ def follow_command(a) -> int:
     source = stream.name
     first = stream.first()  # a LogError here is a one-line refusal (compare.cli), nothing estimated yet
     sensor = _align_sensor(a, first)
-    if a.grade or a.gyro_bias_sigma is not None:  # a stated bias bound: the gyros must show the Earth rate (as align)
-        for f in plausibility.check_earth_rate(first.time, first.gyro, first.gyro_axes, sensor.gyro.bias_sigma, sensor.gyro.noise_density):
-            raise CLIError(f"{source}: {f.message}")
     try:
         follower = make_follower(est, np.radians(a.latitude), sensor, first)
     except UnsupportedInput as err:
         raise CLIError(f"{source}: {name}: {err}") from None
     session = _Session(a, name, est, sensor, source, float(first.time[0]), f"the first {first.duration:.3g} s of the stream")
     checks = _DataChecks(a, first, sensor, source, stream)
+    try:
+        checks.earth_rate(first.time, first.gyro)  # the warm-up alone, before anything is estimated
+    except _DataRefused as err:
+        raise CLIError(str(err)) from None
     fault = None
     ended = False  # the input ended (not interrupted, not stopped)
     with _Interrupt() as intr:
@@ -289,6 +289,15 @@ class _DataChecks:
         self.gyro_t: list | None = [first.time]
         self.gyro: list | None = [first.gyro]
 
+    def earth_rate(self, t, g) -> None:
+        """With a stated bias bound, refuse gyros that do not show the Earth rate on (t, g) (as align does)."""
+        if not self.earth:
+            return
+        from northbench.scenarios import plausibility
+
+        for f in plausibility.check_earth_rate(t, g, (True, True, True), self.sensor.gyro.bias_sigma, self.sensor.gyro.noise_density):
+            raise _DataRefused(f"{self.source} (first {t[-1] - t[0]:.3g} s): {f.message}")
+
     def pending(self) -> int:
         """Samples held back, not yet given to the estimator."""
         return sum(p.n for p in self.held)
@@ -317,12 +326,9 @@ class _DataChecks:
             self.gyro_t += [p.time for p in out]
             self.gyro += [p.gyro for p in out]
             if final or float(last.time[-1]) - self.t0 >= self.EARTH_RATE_S:
-                from northbench.scenarios import plausibility
-
                 t, g = np.concatenate(self.gyro_t), np.concatenate(self.gyro)
                 self.gyro_t = self.gyro = None  # checked once, on the first EARTH_RATE_S (or all there is)
-                for f in plausibility.check_earth_rate(t, g, (True, True, True), self.sensor.gyro.bias_sigma, self.sensor.gyro.noise_density):
-                    raise _DataRefused(f"{self.source} (first {t[-1] - t[0]:.3g} s): {f.message}")
+                self.earth_rate(t, g)
         done = []
         for p in out:
             self.released += p.n
