@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 TIMES_S = np.array([30.0, 60.0, 120.0, 600.0])
@@ -53,7 +55,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         e = est.align(rec, truth.latitude, truth.sensor, TIMES_S)
         wall += time.perf_counter() - t0
-        err.append(np.degrees(np.angle(np.exp(1j * (e.initial_heading - truth.heading0)))))
+        err.append(np.degrees(wrap_angle(e.initial_heading - truth.heading0)))
         bound.append(np.degrees(heading_bound(truth, eval_times=TIMES_S).initial))
     err, bound = np.array(err), np.array(bound)
     n = len(err)

@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle
+
 from northbench.estimators import registry
 from northbench.scenarios import ScenarioSpec, generate
 
@@ -37,7 +39,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 e = registry.make("isam2", relinearize_threshold=t).align(rec, tr.latitude, tr.sensor)
                 dt = time.perf_counter() - t0
-                d = abs(np.angle(np.exp(1j * (e.initial_heading[-1] - lm.initial_heading[-1])))) / lm.initial_heading_sigma[-1]
+                d = abs(wrap_angle(e.initial_heading[-1] - lm.initial_heading[-1])) / lm.initial_heading_sigma[-1]
                 res[t].append((d, dt))
         for t in thr:
             v = np.array(res[t])
@@ -49,7 +51,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         e = registry.make("isam2", relinearize_threshold=t).align(rec, tr.latitude, tr.sensor)
         print(f"carousel {a.long_s / 60:.0f} min, threshold {t:g} rad: {time.perf_counter() - t0:.2f} s; initial heading error "
-              f"{np.degrees(np.angle(np.exp(1j * (e.initial_heading[-1] - tr.heading0)))):+.5f} deg, sigma {np.degrees(e.initial_heading_sigma[-1]):.5f} deg", flush=True)
+              f"{np.degrees(wrap_angle(e.initial_heading[-1] - tr.heading0)):+.5f} deg, sigma {np.degrees(e.initial_heading_sigma[-1]):.5f} deg", flush=True)
     return 0
 
 

@@ -19,6 +19,8 @@ import sys
 
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle
+
 CASES = [
     {"motion": "carousel", "grade": "tactical", "duration_s": 180.0, "latitude_deg": 45.0, "heading_deg": 30.0},
     {"motion": "random-yaw", "grade": "tactical", "duration_s": 180.0, "latitude_deg": -30.0, "heading_deg": -120.0},
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
         x, y = np.array(x), np.array(y)
         with np.errstate(invalid="ignore"):  # inf − inf where both σ are infinite
             d = np.abs(x - y)
-        d[:, [0, 2]] = np.abs(np.angle(np.exp(1j * (x[:, [0, 2]] - y[:, [0, 2]]))))  # headings on the circle
+        d[:, [0, 2]] = np.abs(wrap_angle(x[:, [0, 2]] - y[:, [0, 2]]))  # headings on the circle
         d[np.isinf(x) & np.isinf(y) & (x == y)] = 0.0
         worst[name] = max(worst.get(name, 0.0), float(np.nanmax(d)))
     for name, d in sorted(worst.items()):

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -100,7 +102,7 @@ def bench_estimators(rows, quick):
     if "isam2" in times and "lm" in times:
         a = registry.make("isam2").align(rec, tr.latitude, tr.sensor)
         b = registry.make("lm").align(rec, tr.latitude, tr.sensor)
-        d = abs(np.angle(np.exp(1j * (a.initial_heading[-1] - b.initial_heading[-1])))) / b.initial_heading_sigma[-1]
+        d = abs(wrap_angle(a.initial_heading[-1] - b.initial_heading[-1])) / b.initial_heading_sigma[-1]
         rows.append(("isam2 against lm, same record", "", "", f"initial heading differs by {d:.3f} sigma", "<= 0.1 sigma"))
 
 

@@ -12,9 +12,10 @@ import sys
 
 import numpy as np
 
+from northbench.scenarios.geometry import UNOBSERVABLE_ABOVE_DEG as UNOBSERVABLE_DEG
+
 from .cli import _POLE, DEFAULT_GYRO_BIAS_PRIOR_DEG_H, MAX_LATITUDE_DEG, CLIError
 
-UNOBSERVABLE_DEG = 30.0  # a heading 1σ beyond this is reported as "not observable from these data"
 DEFAULT_ACCEL_BIAS_PRIOR_MG = 1.0
 
 

@@ -42,6 +42,8 @@ from typing import Callable
 
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle, wrap_deg
+
 DEFAULT_THRESHOLD_DEG = 1.0
 FAIL_K = 5.0  # a gross error: |err| beyond 5 bounds (probability 6e-7 for an efficient Gaussian estimator)
 RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
@@ -52,18 +54,10 @@ DEFAULT_LEVEL = 0.95
 
 # ---------------------------------------------------------------------------------------------------
 # per run
-def wrap_deg(a):
-    """Wrap degrees to (−180°, 180°]."""
-    a = np.asarray(a, dtype=float)
-    w = np.mod(a + 180.0, 360.0) - 180.0
-    return np.where(w == -180.0, 180.0, w)
-
-
 def heading_error_deg(estimate_rad, truth_rad):
     """Estimate − truth in degrees, wrapped to (−180°, 180°] (the difference is wrapped in radians first)."""
     d = np.asarray(estimate_rad, dtype=float) - np.asarray(truth_rad, dtype=float)
-    d = np.mod(d + math.pi, 2.0 * math.pi) - math.pi  # (−π, π) up to rounding; exact −π handled by wrap_deg
-    return wrap_deg(np.degrees(d))
+    return wrap_deg(np.degrees(wrap_angle(d)))
 
 
 def nees(err_deg, sigma_deg):

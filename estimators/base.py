@@ -24,7 +24,7 @@ import numpy as np
 from northbench.scenarios.earth import heading_jacobian_body, heading_from_matrix
 from northbench.scenarios.record import ImuRecord
 from northbench.scenarios.sensors import SensorModel
-from northbench.scenarios.units import wrap_angle
+from northbench.scenarios.geometry import wrap_angle
 
 MODELS = ("spatial", "planar")
 # what an estimator is, for the reports' reading: "smoother" (relinearises over the whole record),

@@ -54,6 +54,7 @@ import numpy as np
 
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.crlb import heading_bound
+from northbench.scenarios.geometry import wrap_angle
 
 from .base import ASSUMPTIONS, FAMILIES, MODELS, Estimate, Estimator, UnsupportedInput
 
@@ -138,10 +139,6 @@ def _run(estimator: Estimator, case: dict, times=None, instance=None):
     rec, tr = _scenario(case["motion"], case["seed"], case["heading_deg"], case["duration_s"], _axes(estimator), case["grade"], case["latitude_deg"])
     est = (instance or _instance_for(estimator, tr, case)).align(rec, tr.latitude, tr.sensor, times)
     return est, tr
-
-
-def _wrap(a):
-    return np.angle(np.exp(1j * np.asarray(a, dtype=float)))
 
 
 def _where(case: dict) -> str:
@@ -244,8 +241,8 @@ def _accuracy_and_honesty(estimator: Estimator, kind: str):
     for case in cases:
         est, tr = _run(estimator, case)
         b0, b1 = _judged_bounds(estimator, case)
-        e0 = float(_wrap(est.initial_heading[-1] - tr.heading0))
-        e1 = float(_wrap(est.heading[-1] - tr.heading_end))
+        e0 = float(wrap_angle(est.initial_heading[-1] - tr.heading0))
+        e1 = float(wrap_angle(est.heading[-1] - tr.heading_end))
         if abs(e0) > K_ERR * b0:
             worst = worst or (case, e0, b0)
         z0.append((e0 / est.initial_heading_sigma[-1]) ** 2)
@@ -286,7 +283,7 @@ def check_heading_equivariance(estimator: Estimator):
     b, _ = _run(estimator, turned)
     ba = _judged_bounds(estimator, base)[0]
     bb = _judged_bounds(estimator, turned)[0]
-    d = float(_wrap(b.initial_heading[-1] - a.initial_heading[-1] - np.radians(delta)))
+    d = float(wrap_angle(b.initial_heading[-1] - a.initial_heading[-1] - np.radians(delta)))
     tol = K_ERR * float(np.hypot(ba, bb))
     assert abs(d) <= tol, (
         f"{estimator.name}: the same {kind} record started {delta:g} deg further round answers {np.degrees(d):+.3f} deg off the turned answer"
@@ -351,7 +348,7 @@ def check_streaming(estimator: Estimator):
             b = _instance_for(estimator, tr, case).align(part(0, k), tr.latitude, tr.sensor)
             for what, x, y, s in (("heading", snap.heading, b.heading[-1], b.heading_sigma[-1]),
                                   ("initial heading", snap.initial_heading, b.initial_heading[-1], b.initial_heading_sigma[-1])):
-                d = abs(float(_wrap(x - y)))
+                d = abs(float(wrap_angle(x - y)))
                 assert d <= STREAM_TOL_SIGMA * s, f"{who}: {what} at t={snap.time:.6g} s differs from the batch run on the same prefix by {np.degrees(d):.3g} deg ({d / s:.3g} sigma)"
             for what, x, y in (("heading_sigma", snap.heading_sigma, b.heading_sigma[-1]), ("initial_heading_sigma", snap.initial_heading_sigma, b.initial_heading_sigma[-1])):
                 assert abs(x - y) <= STREAM_TOL_SIGMA * y, f"{who}: {what} {x:.6g} against {y:.6g} rad in the batch run on the same prefix"

@@ -16,14 +16,13 @@ from __future__ import annotations
 import numpy as np
 
 from northbench.scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
-from northbench.scenarios.rotations import quat_from_euler_zyx, quat_to_matrix
+from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, quat_from_euler_zyx, quat_to_matrix
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 
 
 MOTION_LIMIT_RAD = np.radians(0.5)
-UNIFORM_SIGMA = np.pi / np.sqrt(3.0)  # a heading uniform on the circle: what a turned window knows
 
 
 class Coarse(Estimator):
@@ -69,7 +68,7 @@ class Coarse(Estimator):
             spinning = np.linalg.norm(w) > OMEGA_IE + 5.0 * float(np.linalg.norm(sb)) + 5.0 * float(np.max(N)) / np.sqrt(T)
             if spinning or turned > max(MOTION_LIMIT_RAD, 6.0 * float(np.max(N)) * np.sqrt(T)):
                 out.info["motion_detected_rad"] = turned
-                u = UNIFORM_SIGMA
+                u = UNIFORM_HEADING_SIGMA  # a heading uniform on the circle: what a turned window knows
                 out.add(0.0, u, 0.0, u, np.zeros(3), sb)
                 continue
             f = (ca[k] - ca[j]) / T

@@ -2,7 +2,7 @@
 and ``ekf-rts``: the same forward pass followed by filterpy's RTS smoother over the stored error-state
 means, covariances and Jacobians (a smoother that linearises once).
 
-Both use the smoothers' measurement model and sensor noise (``filter_models``). Spatial: a
+Both use the smoothers' measurement model and sensor noise (``filter_spatial``, ``filter_planar``). Spatial: a
 multiplicative filter on SO(3), error state [φ, δb_g, δb_a, φ_0] (left/navigation-frame attitude
 error, gyro and accelerometer bias, a stochastic clone of the initial attitude error); per bin the
 levelling update of the smoothers' levelling factor, then the gyro preintegral (F, Q per bin). Planar:
@@ -13,7 +13,7 @@ to positive-definite if rounding ever breaks it. Biases are carried in units of 
 Initial heading: given (``initial_heading_deg``, ``initial_heading_sigma_deg``) one filter starts there;
 unknown (None: 0° with the σ of a uniform heading, 103.9°) or any σ wider than 180°/``heading_hypotheses``,
 a Gaussian sum of ``heading_hypotheses`` filters around the circle (0°, 45°, … for 8), weighted by their
-innovation likelihoods, pruned and merged until one is left (``filter_models.run_bank``; the moment-
+innovation likelihoods, pruned and merged until one is left (``filter_bank.run_bank``; the moment-
 matched mixture is reported meanwhile). ``heading_hypotheses=1`` is the plain single EKF from 0°.
 
 Online: at each evaluation time the filter reports what it knew then; the initial heading is the
@@ -29,23 +29,16 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, rts_smoother
 
+from northbench.scenarios.geometry import node_at
+
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
-from .filter_models import (
-    PlanarModel,
-    SpatialModel,
-    check_params,
-    condition,
-    eval_nodes,
-    gaussian_loglik,
-    heading_hypotheses,
-    resolve_initial_heading,
-    run_bank,
-    symmetrise,
-)
+from .filter_bank import check_params, condition, gaussian_loglik, heading_hypotheses, resolve_initial_heading, run_bank, symmetrise
+from .filter_planar import PlanarModel
+from .filter_spatial import SpatialModel
 
 
-HEADING_HYPOTHESES = 8  # Gaussian-sum components for a wide initial-heading prior (see filter_models.run_bank)
+HEADING_HYPOTHESES = 8  # Gaussian-sum components for a wide initial-heading prior (see filter_bank.run_bank)
 
 
 def build_model(est, problem: Problem):
@@ -201,7 +194,7 @@ class _FilterBase(Estimator):
         out = EstimateBuilder(problem.eval_times, self._info(problem))
         mdl = build_model(self, problem)
         hyps = heading_hypotheses_for(self, mdl)
-        ek = eval_nodes(mdl.bins.node_time, problem.eval_times)  # (a batch model holds every bin: k0 = 0)
+        ek = node_at(mdl.bins.node_time, problem.eval_times, first=1)  # (a batch model holds every bin: k0 = 0)
         info = run_bank(mdl, hyps, new_step, component_report, ek, out.add)
         out.info.update(info)
         return out.build()

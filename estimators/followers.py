@@ -11,16 +11,18 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from northbench.scenarios.geometry import wrap_angle
 from northbench.scenarios.record import ImuRecord
-from northbench.scenarios.units import wrap_angle
 
 from .base import resolve_model
 from .ekf import _FilterBase, heading_hypotheses_for
-from .filter_models import Bank, PlanarModel, SpatialModel, check_params, resolve_initial_heading
+from .filter_bank import Bank, check_params, resolve_initial_heading
+from .filter_planar import PlanarModel
+from .filter_spatial import SpatialModel
 from .growing_graph import GrowingFactors
+from .heading_search import CoarseSearch
 from .isam2 import ISAM2Pass, ISAM2Smoother
-from .lm import CoarseSearch
-from .spatial_graph import A, B, R, SpatialFactors
+from .spatial_graph import A, B, C, R, SpatialFactors
 from .streaming import BinStream, Follower, Snapshot
 
 
@@ -151,7 +153,7 @@ class LaggedISAM2:
     are never old. ``set_lag(s)``: from the next update, nodes more than s behind the newest are
     marginalised (no lag until then)."""
 
-    KEEP = (R(0), A, B)
+    KEEP = (R(0), A, B, C)
 
     def __init__(self, params: gtsam.ISAM2Params, F: SpatialFactors):
         self.smoother = gtsam.IncrementalFixedLagSmoother(1e12, params)

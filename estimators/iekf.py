@@ -1,7 +1,7 @@
 """``iekf``: iterated error-state extended Kalman filter — the ``ekf`` with each measurement update
 relinearised about the updated estimate (Gauss–Newton iterations of the update).
 
-Same models, noise, propagation, reset and Gaussian-sum bank as ``ekf`` (``filter_models``,
+Same models, noise, propagation, reset and Gaussian-sum bank as ``ekf`` (``filter_spatial``, ``filter_planar``,
 ``estimators.ekf``); only the update differs. At node k, with prior nominal x̂ (error 0, covariance P)
 and measurement z = h(x) + v, v ~ N(0, R), iterate i = 0, 1, …, ``iterations`` − 1 from δ_0 = 0:
 
@@ -28,7 +28,7 @@ import numpy as np
 from . import params as P
 from .base import Estimate, Problem
 from .ekf import HEADING_HYPOTHESES, EKFStep, _FilterBase
-from .filter_models import condition, gaussian_loglik, symmetrise
+from .filter_bank import condition, gaussian_loglik, symmetrise
 
 STOP_RAD = 1e-9  # stop iterating when the attitude/heading part of the update moves by less than this (rad)
 DEFAULT_ITERATIONS = 5

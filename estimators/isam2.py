@@ -33,13 +33,14 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+from northbench.scenarios.geometry import node_at, wrap_angle
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .lm import CoarseSearch, global_start, honest_sigma, node_at, spatial_noise
+from .heading_search import PROFILE_ABOVE_DEG, CoarseSearch, global_start, honest_sigma, spatial_noise
 from .preintegration import preintegrate
 from .rigid import RigidProblem
-from .spatial_graph import B, LEVEL_BLOCK, R, SpatialFactors
+from .spatial_graph import LEVEL_BLOCK, R, SpatialFactors
 
 
 class ISAM2Smoother(Estimator):
@@ -119,7 +120,7 @@ class ISAM2Smoother(Estimator):
             return search[0]
 
         run = ISAM2Pass(self, F, coarse, end=F.bins.K)
-        for e in (max(node_at(F.bins.node_time, te), 1) for te in problem.eval_times):
+        for e in (int(node_at(F.bins.node_time, te, first=1)) for te in problem.eval_times):
             run.advance(e, flush=True)
             out.add(*run.report(e))
         run.advance(F.bins.K)
@@ -169,7 +170,7 @@ class ISAM2Pass:
         for k in range(self.k, k_end):
             if self.Rk is None or (k % est.relinearize_skip == 0 and not self.pending.size()):  # refresh the propagation from the estimate
                 self.Rk = self.isam.calculateEstimateRot3(R(k)).matrix()
-                self.b = np.asarray(self.isam.calculateEstimateVector(B))
+                self.b = np.asarray(self.isam.calculateEstimateVector(F.bias_key(k)))
             for f in F.gyro(k):
                 self.pending.add(f)
             if k + 1 - self._level_from >= LEVEL_BLOCK:  # a full block of levelling factors
@@ -178,6 +179,7 @@ class ISAM2Pass:
                 self._level_from, self._partial = k + 1, None
             self.Rk = F.step(k, self.Rk, self.b)
             self.pending_values.insert(R(k + 1), gtsam.Rot3(self.Rk))
+            F.insert_bias(self.pending_values, k + 1, self.b)
             t_now = F.bins.node_time[k + 1]
             check = not self.settled and (t_now >= self.next_check or k + 1 == self.end)
             if check or (flush and k + 1 == k_end) or (k + 1) % est.update_bins == 0 or k + 1 == self.end:
@@ -202,7 +204,7 @@ class ISAM2Pass:
         Cg, bg, ag, _ = global_start(self.coarse(), RigidProblem(F, k_end), F.bins.node_time[k_end])
         v = F.initial_values(Cg, bg, k_end, accel_bias=ag)
         hg = heading_with_sigma(Cg, np.zeros((3, 3)))[0]
-        d = abs(np.angle(np.exp(1j * (hg - h))))
+        d = abs(float(wrap_angle(hg - h)))
         g = F.graph(k_end)
         if (np.isfinite(s) and d > 3.0 * s) or g.error(v) < g.error(isam.calculateEstimate()):
             self.isam = isam = self._rebuild(v, k_end, g)
@@ -224,13 +226,14 @@ class ISAM2Pass:
         R0, Rk = isam.calculateEstimateRot3(R(0)), isam.calculateEstimateRot3(R(k))
         h0, s0 = heading_with_sigma(F.nav_attitude(0, R0), _cov(isam, R(0)))
         hk, sk = heading_with_sigma(F.nav_attitude(k, Rk), _cov(isam, R(k)))
-        if not (np.isfinite(s0) and s0 <= np.radians(5.0)):
+        if not (np.isfinite(s0) and s0 <= np.radians(PROFILE_ABOVE_DEG)):  # weakly observable: the profile's σ
             s0p = honest_sigma(self.coarse(), F.bins.node_time[k], h0, s0)
             if s0p > s0:
                 sk = sk * s0p / s0 if np.isfinite(s0) and s0 > 0 else s0p
                 s0 = s0p
-        cb = _cov(isam, B)
-        return hk, sk, h0, s0, isam.calculateEstimateVector(B), np.sqrt(np.abs(np.diag(cb)))
+        bk = F.bias_key(k)
+        cb = _cov(isam, bk)
+        return hk, sk, h0, s0, isam.calculateEstimateVector(bk), np.sqrt(np.abs(np.diag(cb)))
 
 
 def _cov(isam, key) -> np.ndarray:

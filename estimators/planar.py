@@ -20,7 +20,9 @@ from scipy.sparse.linalg import splu
 
 from northbench.scenarios.earth import OMEGA_IE
 
-from .base import Estimate, EstimateBuilder, Problem
+from northbench.scenarios.bias_model import BiasModel
+
+from .base import Estimate, EstimateBuilder, Problem, UnsupportedInput
 from .preintegration import preintegrate
 
 
@@ -31,6 +33,8 @@ class PlanarProblem:
         self.problem = problem
         self.compensation = compensation
         rec, lat, s = problem.record, problem.latitude, problem.sensor
+        if BiasModel.from_triad(s.gyro, axes=[0, 2]).varying:
+            raise UnsupportedInput("the planar smoother holds constant gyro biases; with bias instability or rate random walk in the sensor model use model 'spatial' or a filter")
         self.Om_h = OMEGA_IE * np.cos(lat)
         self.Om_v = OMEGA_IE * np.sin(lat)
         N = np.asarray(s.gyro.noise_density, dtype=float)

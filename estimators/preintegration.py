@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from northbench.scenarios.record import ImuRecord
-from northbench.scenarios.rotations import quat_mul_components, skew
+from northbench.scenarios.geometry import node_indices, quat_exp_components, quat_mul_components, skew
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
@@ -62,15 +62,6 @@ class Bins:
         return int(self.dt.size)
 
 
-def node_indices(n: int, rate_hz: float, bin_s: float) -> np.ndarray:
-    """Sample indices of the bin nodes: every round(bin_s·rate) samples, plus the last sample."""
-    m = max(1, int(round(bin_s * rate_hz)))
-    nodes = np.arange(0, n, m)
-    if nodes[-1] != n - 1:
-        nodes = np.append(nodes, n - 1)
-    return nodes
-
-
 # monomials of a unit quaternion q = (x, y, z, w): v = [ww, xx, yy, zz, wx, wy, wz, xy, xz, yz], and the
 # constant tensor with C(q)_il = Σ_c ROT[i, l, c]·v_c (homogeneous form, exact for unit q)
 ROT = np.zeros((3, 3, 10))
@@ -81,36 +72,6 @@ for (i, l), terms in {
 }.items():
     for c, s in terms:
         ROT[i, l, c] = s
-
-
-def _horner(x: np.ndarray, coeffs) -> np.ndarray:
-    """Σ coeffs[i]·x^i, in place on one new array."""
-    out = x * coeffs[-1]
-    for a in coeffs[-2:0:-1]:
-        out += a
-        out *= x
-    out += coeffs[0]
-    return out
-
-
-def _exp_quat(th: np.ndarray) -> np.ndarray:
-    """Exp of rotation vectors th (3, ...) as quaternions (4, ...) [x, y, z, w]; a Taylor series of
-    cos(θ/2), sin(θ/2)/θ (exact to 1e-19 below 0.1 rad, i.e. rates below 10 rad/s at 100 Hz)."""
-    x = th[0] * th[0]
-    x += th[1] * th[1]
-    x += th[2] * th[2]
-    q = np.empty((4,) + x.shape)
-    if x.size and float(x.max()) < 0.01:
-        c = _horner(x, (1.0, -1 / 8, 1 / 384, -1 / 46080, 1 / 10321920))  # cos(θ/2), x = θ²
-        s = _horner(x, (0.5, -1 / 48, 1 / 3840, -1 / 645120, 1 / 185794560))  # sin(θ/2)/θ
-    else:
-        a = np.sqrt(x)
-        small = a < 1e-4
-        c = np.cos(0.5 * a)
-        s = np.where(small, 0.5 - x / 48.0, np.sin(0.5 * a) / np.where(small, 1.0, a))
-    np.multiply(th, s, out=q[:3])
-    q[3] = c
-    return q
 
 
 _PAIRS = ((3, 3), (0, 0), (1, 1), (2, 2), (3, 0), (3, 1), (3, 2), (0, 1), (0, 2), (1, 2))
@@ -255,7 +216,7 @@ def preintegrate(
     gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
     th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
     th *= dtL  # (3, c, K, nc) rotation vector of each sample
-    q = _exp_quat(th)
+    q = quat_exp_components(th)
     L = np.empty_like(q)  # prefix products inside each chunk
     L[:, 0] = q[:, 0]
     for i in range(1, c):
@@ -335,20 +296,6 @@ def preintegrate(
         gyro_axes=tuple(bool(a) for a in axes),
         specific_force=g_mag,
     )
-
-
-def earth_rate_compensation(bins: Bins, R_i: np.ndarray, omega_ie_n: np.ndarray, form: str) -> np.ndarray:
-    """The Earth-rate rotation sensed over each bin, in bin-start body axes (K, 3).
-
-    form "zeroth": Δt·R_iᵀ·ω (the paper's eq. 14, gtsam AHRSFactor); "exact": M·R_iᵀ·ω.
-    R_i: (K, 3, 3) attitude C_nb at each bin start.
-    """
-    w_b = np.einsum("kji,j->ki", R_i, omega_ie_n)
-    if form == "zeroth":
-        return bins.dt[:, None] * w_b
-    if form == "exact":
-        return np.einsum("kij,kj->ki", bins.M, w_b)
-    raise ValueError(f"compensation must be 'zeroth' or 'exact', got {form!r}")
 
 
 def zeroth_order_heading_error(record: ImuRecord, bin_s: float, latitude: float) -> tuple[float, float]:

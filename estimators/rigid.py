@@ -21,10 +21,10 @@ The heading is found globally by profiling: on a grid of headings the other 8 pa
 from __future__ import annotations
 
 import numpy as np
+from northbench.scenarios.geometry import right_jacobian, skew, so3_exp, so3_log
+from northbench.scenarios.measurement import earth_turn
 
-from northbench.scenarios.rotations import skew
-
-from .spatial_graph import SpatialFactors, _exp_m, _jr, _log_m
+from .spatial_graph import SpatialFactors
 
 
 def prefix_products(A: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ class RigidProblem:
         self.dR, self.J = b.dR[:n], b.J[:n]
         self.b_hat = b.bias_hat
         self.omega_dt = b.dt[:n, None] * F.omega  # zeroth: Earth rate over each bin, navigation frame
-        self.P = _exp_m(-np.outer(b.node_time[:n] - b.node_time[0], F.omega))  # navigation frame's turn since t0
+        self.P = np.swapaxes(earth_turn(F.omega, b.node_time[:n] - b.node_time[0]), 1, 2)  # navigation frame's turn since t0
         self.h_bias = 1e-7 / max(float(b.node_time[n] - b.node_time[0]), 1e-3)  # finite-difference steps
         w = 1.0 / L.sigma[:n]
         self.gP = (L.g[:n] * w)[:, None, None] * L.P[:n]  # (n, 2, 3), whitened
@@ -68,11 +68,11 @@ class RigidProblem:
     def propagate(self, bias: np.ndarray):
         """Q_k (k = 0..n−1, the bin-start nodes) and the right-perturbation bias Jacobians Jc_k of Q_k."""
         w = self.J @ (np.asarray(bias) - self.b_hat)
-        A = self.dR @ _exp_m(w)
+        A = self.dR @ so3_exp(w)
         Q = prefix_products(A)  # (n+1, 3, 3)
         # A_i(b + δb) = A_i·Exp(Jr(w_i) J_i δb), so Q_k(b + δb) = Q_k·Exp(Jc_k δb),
         # Jc_k = Q_kᵀ Σ_{i<k} Q_{i+1} Jr(w_i) J_i
-        S = np.cumsum(Q[1:] @ _jr(w) @ self.J, axis=0)
+        S = np.cumsum(Q[1:] @ right_jacobian(w) @ self.J, axis=0)
         Jc = np.zeros_like(self.J)
         Jc[1:] = np.swapaxes(Q[1 : self.n], 1, 2) @ S[:-1]
         return Q[: self.n], Jc
@@ -91,13 +91,13 @@ class RigidProblem:
         """``chain_zeroth`` for m starts at once: R0s (m, 3, 3), biases (m, 3) → (m, n, 3, 3). Each chain
         sweeps until its own change is below ``tol``, exactly as it would alone."""
         m, n = R0s.shape[0], self.n
-        theta = np.stack([_log_m(self.dR @ _exp_m(self.J @ (b - self.b_hat))) for b in biases])  # (m, n, 3)
+        theta = np.stack([so3_log(self.dR @ so3_exp(self.J @ (b - self.b_hat))) for b in biases])  # (m, n, 3)
         R0s = np.asarray(R0s, dtype=float)[:, None]
-        Rs = self.P @ R0s @ prefix_products(_exp_m(theta.reshape(-1, 3)).reshape(m, n, 3, 3))[:, :n]
+        Rs = self.P @ R0s @ prefix_products(so3_exp(theta.reshape(-1, 3)).reshape(m, n, 3, 3))[:, :n]
         active = np.arange(m)
         for _ in range(max_sweeps):
             phi = theta[active] - np.einsum("mkji,kj->mki", Rs[active], self.omega_dt)
-            new = R0s[active] @ prefix_products(_exp_m(phi.reshape(-1, 3)).reshape(-1, n, 3, 3))[:, :n]
+            new = R0s[active] @ prefix_products(so3_exp(phi.reshape(-1, 3)).reshape(-1, n, 3, 3))[:, :n]
             done = np.max(np.abs(new - Rs[active]), axis=(1, 2, 3)) < tol
             Rs[active] = new
             active = active[~done]
@@ -129,7 +129,7 @@ class RigidProblem:
             for i in range(3):
                 d = np.zeros(3)
                 d[i] = 1e-7
-                R0s.append(_exp_m(d[None])[0] @ R0)
+                R0s.append(so3_exp(d[None])[0] @ R0)
                 biases.append(bias)
             for i in range(3):
                 b1 = bias.copy()
@@ -179,7 +179,7 @@ class RigidProblem:
             dx = np.zeros(9)
             dx[cols] = x
             for _halving in range(30):
-                R1 = _exp_m(dx[None, 0:3])[0] @ R0
+                R1 = so3_exp(dx[None, 0:3])[0] @ R0
                 r1, H1 = self.residuals(R1, b + dx[3:6], a + dx[6:9])
                 c1 = 0.5 * float(r1 @ r1)
                 if c1 <= c:
@@ -201,7 +201,7 @@ class RigidProblem:
         grid = np.linspace(-np.pi, np.pi, n, endpoint=False)
         best, costs = None, np.empty(n)
         for i, psi in enumerate(grid):
-            Rz = _exp_m(np.array([[0.0, 0.0, psi]]))[0]
+            Rz = so3_exp(np.array([[0.0, 0.0, psi]]))[0]
             sol = self.solve(Rz @ level0, heading_free=False, iterations=5)
             costs[i] = sol[3]
             if best is None or sol[3] < best[3]:

@@ -1,10 +1,14 @@
 """Factors of the spatial measurement model for gtsam (shared by ``lm`` and ``isam2``).
 
-Variables: one Rot3 per bin node (key r_k), a constant gyro bias triad (key b_0, Vector3, rad/s) and a
-constant accelerometer bias triad (key a_0, Vector3, m/s²). Factors: the turn-on priors of both
-biases; per bin an AHRSFactor (gyro preintegral with its bias Jacobian and covariance); per bin a
-levelling factor: the mean specific force in the bin-start body frame against g·R_kᵀ·"up" + b_a, in
-the two directions across gravity. Nothing carries absolute heading.
+Variables: one Rot3 per bin node (key r_k); the gyro bias triad (Vector3, rad/s) as the sensor model's
+bias model has it (``scenarios.bias_model``): constant (key b_0), or one per node (keys b_k) joined by
+the bias transition, with the turn-on bias as a state of its own (key c_0) where a Gauss–Markov part
+decays towards it; a constant accelerometer bias triad (key a_0, Vector3, m/s²). Factors: the priors
+of both biases; per bin an AHRSFactor (gyro preintegral with its bias Jacobian and covariance, at the
+bias of the bin's start node); per bin a levelling factor (``scenarios.measurement.Levelling``): the
+mean specific force in the bin-start body frame against g·R_kᵀ·"up" + b_a, in the two directions
+across gravity; per bin, when the bias varies, its transition as a linear factor. Nothing carries
+absolute heading.
 
 The accelerometer bias must be a variable: a body-fixed bias tilts the measured vertical, while the
 gyros, as the body turns about the true vertical, say where that vertical really is. Without b_a the
@@ -30,108 +34,93 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
-from scipy.spatial.transform import Rotation
-
+from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.earth import earth_rate_ned, level_from_specific_force
-from northbench.scenarios.rotations import across, quat_from_euler_zyx, quat_to_matrix, skew
+from northbench.scenarios.geometry import (
+    exp1,
+    quat_from_euler_zyx,
+    quat_to_matrix,
+    right_jacobian,
+    right_jacobian_inv,
+    skew,
+    so3_exp,
+    so3_log,
+)
+from northbench.scenarios.measurement import Levelling as LevellingModel
+from northbench.scenarios.measurement import (
+    bin_up_reference,
+    check_compensation,
+    earth_turn,
+    zeroth_order_earth_rotation,
+)
 from northbench.scenarios.sensors import SensorModel
 
 from .preintegration import Bins
 
-COMPENSATIONS = ("exact", "zeroth")
+MIN_BIAS_SIGMA = 1e-12  # rad/s: a "known" gyro bias (σ 0) is taken as this
+MIN_ACCEL_BIAS_SIGMA = 1e-9  # m/s²
+MIN_STEP_SIGMA = 1e-12  # rad/s: the 1σ of a bias step on an axis that does not vary
+FREE_SIGMA = 1.0  # rad/s: the prior of a turn-on state that no decay reaches (it enters no other factor)
 
 
 def R(k: int) -> int:
     return gtsam.symbol("r", int(k))
 
 
-B = gtsam.symbol("b", 0)
+def Bk(k: int) -> int:
+    """Key of the gyro bias at node k (a constant bias is b_0)."""
+    return gtsam.symbol("b", int(k))
+
+
+B = Bk(0)
 A = gtsam.symbol("a", 0)
+C = gtsam.symbol("c", 0)
 
 
-def _so3_series(w: np.ndarray):
-    """|w|², |w| (1 where small), the small-angle mask and [w]×, [w]×² for (n, 3)."""
-    t2 = np.einsum("ki,ki->k", w, w)
-    t = np.sqrt(t2)
-    small = t < 1e-4
-    ts = np.where(small, 1.0, t)
-    W = skew(w)
-    return t2, ts, small, W, W @ W
-
-
-def _jr(w: np.ndarray) -> np.ndarray:
-    """Right Jacobian Jr(w) (gtsam's ExpmapDerivative) for (n, 3)."""
-    t2, ts, small, W, W2 = _so3_series(w)
-    a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    return np.eye(3) - a[:, None, None] * W + b[:, None, None] * W2
-
-
-def _jr_inv(w: np.ndarray) -> np.ndarray:
-    """Inverse right Jacobian Jr⁻¹(w) (gtsam's LogmapDerivative) for (n, 3)."""
-    t2, ts, small, W, W2 = _so3_series(w)
-    c = np.where(small, 1.0 / 12.0 + t2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
-    return np.eye(3) + 0.5 * W + c[:, None, None] * W2
-
-
-def _exp_m(w: np.ndarray) -> np.ndarray:
-    """Exp of rotation vectors (n, 3) → (n, 3, 3), Rodrigues with series near zero."""
-    t2 = np.einsum("ki,ki->k", w, w)
-    t = np.sqrt(t2)
-    small = t < 1e-4
-    ts = np.where(small, 1.0, t)
-    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)
-    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    W = skew(w)
-    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
-
-
-def _log_m(M: np.ndarray) -> np.ndarray:
-    """Log of rotation matrices (n, 3, 3) → (n, 3): θ = atan2(|v|, (tr − 1)/2) from the skew part v,
-    accurate at small angles; scipy for the rare angle near π."""
-    v = 0.5 * np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
-    s = np.linalg.norm(v, axis=1)
-    c = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
-    th = np.arctan2(s, c)
-    small = s < 1e-8
-    k = np.where(small, 1.0 + th**2 / 6.0, th / np.where(small, 1.0, s))
-    out = v * k[:, None]
-    far = th > 3.0
-    if np.any(far):
-        out[far] = Rotation.from_matrix(M[far]).as_rotvec()
-    return out
+def _bias_block(H, n: int, rows: int, blocks: np.ndarray, per_bin: bool, at: int):
+    """Write the bias Jacobians of n bins (blocks (n, rows, 3)) into H from index ``at``: one key per bin
+    (``per_bin``, bin i's rows only) or one shared key (all rows)."""
+    if not per_bin:
+        H[at] = blocks.reshape(rows * n, 3)
+        return
+    for i in range(n):
+        Hb = np.zeros((rows * n, 3))
+        Hb[rows * i : rows * i + rows] = blocks[i]
+        H[at + i] = Hb
 
 
 class ZerothGyro:
     """The zeroth-order (additive) gyro factor, the paper's eq. 14, per bin k:
 
-    e_k = Log( Exp(φ_k)⁻¹ · R_kᵀR_{k+1} ),  φ_k = Log(ΔR_k·Exp(J_k δb)) − Δt_k·R_kᵀ·ω_ie^n,
+    e_k = Log( Exp(φ_k)⁻¹ · R_kᵀR_{k+1} ),  φ_k = Log(ΔR_k·Exp(J_k δb_k)) − Δt_k·R_kᵀ·ω_ie^n,
 
-    with covariance ``bins.cov``. ``factor(k0, k1)`` is one gtsam CustomFactor for bins k0..k1−1 (keys
-    r_k0..r_k1, b_0) with analytic Jacobians, all its bins computed at once (see ``Levelling``).
+    with covariance ``bins.cov``. ``factor(k0, k1, bias_keys)`` is one gtsam CustomFactor for bins
+    k0..k1−1 (keys r_k0..r_k1 and the bias keys: one shared, or one per bin) with analytic Jacobians,
+    all its bins computed at once (see ``Levelling``).
     """
 
     def __init__(self, bins: Bins, omega_n: np.ndarray):
         self.bins = bins
         self.omega = np.asarray(omega_n, dtype=float)
 
-    def factor(self, k0: int, k1: int) -> gtsam.CustomFactor:
+    def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         b = self.bins
         n = k1 - k0
         keys = [R(k) for k in range(k0, k1 + 1)]
+        per_bin = len(bias_keys) > 1
         dR, J, dt, b_hat, omega = b.dR[k0:k1], b.J[k0:k1], b.dt[k0:k1], b.bias_hat, self.omega
         cov = np.zeros((3 * n, 3 * n))
         for i in range(n):
             cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = b.cov[k0 + i]
 
-        # θ(b) = Log(ΔR·Exp(J δb)) and Jr⁻¹(θ) depend on the bias alone: an optimiser evaluates the error
-        # and then linearises at the same values, so the last bias's are kept
+        # θ(b) = Log(ΔR·Exp(J δb)) and Jr⁻¹(θ) depend on the biases alone: an optimiser evaluates the
+        # error and then linearises at the same values, so the last biases' are kept
         last = {}
 
         def theta_of(bias):
             key = bias.tobytes()
             if last.get("key") != key:
-                theta = _log_m(dR @ _exp_m(J @ (bias - b_hat)))
+                theta = so3_log(dR @ so3_exp(np.einsum("kij,kj->ki", J, bias - b_hat)))
                 last.clear()
                 last.update(key=key, theta=theta)
             return last
@@ -141,18 +130,19 @@ class ZerothGyro:
         def error(this, values, H):
             Rs = np.array([values.atRot3(key).matrix() for key in keys])
             Ri, Rj = Rs[:-1], Rs[1:]
-            th = theta_of(values.atVector(B))
+            bias = np.broadcast_to(np.array([values.atVector(key) for key in bias_keys]), (n, 3))
+            th = theta_of(np.ascontiguousarray(bias))
             theta = th["theta"]
-            a = np.einsum("kji,j->ki", Ri, omega) * dt[:, None]
+            a = zeroth_order_earth_rotation(Ri, dt, omega)
             phi = theta - a
             X = np.swapaxes(Ri, 1, 2) @ Rj
-            E = np.swapaxes(_exp_m(phi), 1, 2) @ X
-            e = _log_m(E)
+            E = np.swapaxes(so3_exp(phi), 1, 2) @ X
+            e = so3_log(E)
             if H is not None:
                 if "Jri_theta" not in th:
-                    th["Jri_theta"] = _jr_inv(theta)
-                Jr_phi = _jr(phi)
-                Jri_e = _jr_inv(e)
+                    th["Jri_theta"] = right_jacobian_inv(theta)
+                Jr_phi = right_jacobian(phi)
+                Jri_e = right_jacobian_inv(e)
                 EtJ = np.swapaxes(E, 1, 2) @ Jr_phi
                 Hi = Jri_e @ (-np.swapaxes(X, 1, 2) + EtJ @ skew(a))
                 Hb = -Jri_e @ EtJ @ th["Jri_theta"] @ J
@@ -163,121 +153,142 @@ class ZerothGyro:
                 Hall = Hall.reshape(n + 1, 3 * n, 3)
                 for m in range(n + 1):
                     H[m] = Hall[m]
-                H[n + 1] = Hb.reshape(3 * n, 3)
+                _bias_block(H, n, 3, Hb, per_bin, n + 1)
             return e.reshape(-1)
 
-        return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), keys + [B], error)
+        return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), keys + list(bias_keys), error)
 
 
 LEVEL_BLOCK = 10  # bins per levelling factor: one Python call linearises this many bins
 
 
 class Levelling:
-    """Levelling with accelerometer bias, per bin k: P_k·(|f_k|·R_kᵀ·up_k + M̄_k·b_a − f_k(b_g)) = noise
-    (m/s², 2 components across f_k, 1σ = up_sigma·|f|).
+    """The levelling factors of ``scenarios.measurement.Levelling``: per bin k,
+    P_k·(g_k·R_kᵀ·up_k + M̄_k·b_a − dfdb_k·(b_g,k − b̂)) − P_k·f_k = noise (m/s², 2 components across f_k).
 
-    The bias is fixed in the body at each sample, so rotated to the bin start and averaged it is
-    M̄·b_a with M̄ = mean ΔR(τ) over the bin (Mᵀ/Δt) — not b_a: on a platform turning at a varying rate
-    that difference alone costs several times the bound. f(b_g) = f_meas + dfdb·(b_g − b̂): the mean
-    specific force rotated to the bin start depends on the gyro bias through the partial rotations.
-
-    ``factor(k0, k1)`` is one gtsam CustomFactor for bins k0..k1−1 (keys r_k0..r_k1−1, a_0, b_0), its
-    error and Jacobians computed for all its bins at once: a CustomFactor costs ~0.1 ms per call in
-    the Python boundary alone, so one per bin would dominate every linearisation.
+    ``factor(k0, k1, bias_keys)`` is one gtsam CustomFactor for bins k0..k1−1 (keys r_k0..r_k1−1, a_0 and
+    the gyro bias keys: one shared, or one per bin), its error and Jacobians computed for all its bins
+    at once: a CustomFactor costs ~0.1 ms per call in the Python boundary alone, so one per bin would
+    dominate every linearisation.
     """
 
     def __init__(self, bins: Bins, up_ref: np.ndarray):
-        f = bins.up * bins.specific_force[:, None]
-        self.P = across(f)  # (K, 2, 3)
-        self.g = bins.specific_force
-        self.u = np.asarray(up_ref, dtype=float)
-        self.Pf = np.einsum("kij,kj->ki", self.P, f)
-        self.PM = self.P @ np.swapaxes(bins.M, 1, 2) / bins.dt[:, None, None]
-        self.PG = self.P @ bins.dfdb
-        self.sigma = bins.up_sigma * bins.specific_force
-        self.b_hat = bins.bias_hat
+        self.model = LevellingModel.from_bins(bins, up_ref)
+        m = self.model
+        # the views the rigid reduction reads
+        self.P, self.g, self.u, self.Pf, self.PM, self.PG, self.sigma = m.P, m.g, m.u, m.z, m.PM, m.PG, m.sigma
 
-    def factor(self, k0: int, k1: int) -> gtsam.CustomFactor:
+    def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         n = k1 - k0
+        m = self.model
         keys = [R(k) for k in range(k0, k1)]
-        P, g, u, Pf = self.P[k0:k1], self.g[k0:k1], self.u[k0:k1], self.Pf[k0:k1]
-        PM, PG = self.PM[k0:k1], self.PG[k0:k1]
-        PMs, PGs = PM.reshape(2 * n, 3), -PG.reshape(2 * n, 3)
-        b_hat = self.b_hat
+        per_bin = len(bias_keys) > 1
+        ks = slice(k0, k1)
+        u, z, PM, PG = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks]
+        PMs, PGneg = PM.reshape(2 * n, 3), -PG
         rows = np.arange(n)
 
         def error(this, values, H):
             Rs = np.array([values.atRot3(key).matrix() for key in keys])
             p = np.einsum("kji,kj->ki", Rs, u)  # R_kᵀ·up_k
             ba = values.atVector(A)
-            db = values.atVector(B) - b_hat
-            e = g[:, None] * np.einsum("kij,kj->ki", P, p) - Pf + PM @ ba - PG @ db
+            bg = np.array([values.atVector(key) for key in bias_keys])
+            if per_bin:
+                e = m.g[ks, None] * np.einsum("kij,kj->ki", m.P[ks], p) + PM @ ba - np.einsum("kij,kj->ki", PG, bg - m.b_hat) - z
+            else:
+                e = m.predict(p, ba, bg[0], ks) - z
             if H is not None:
                 Hall = np.zeros((n, n, 2, 3))
-                Hall[rows, rows] = g[:, None, None] * (P @ skew(p))  # bin i's rows 2i, 2i+1 of key i
+                Hall[rows, rows] = m.attitude_jacobian(p, ks)  # bin i's rows 2i, 2i+1 of key i
                 Hall = Hall.reshape(n, 2 * n, 3)
                 for i in range(n):
                     H[i] = Hall[i]
                 H[n] = PMs
-                H[n + 1] = PGs
+                _bias_block(H, n, 2, PGneg, per_bin, n + 1)
             return e.reshape(-1)
 
-        model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(self.sigma[k0:k1], 2))
-        return gtsam.CustomFactor(model, keys + [A, B], error)
-
-
-def _exp(w: np.ndarray) -> np.ndarray:
-    return gtsam.Rot3.Expmap(np.asarray(w, dtype=float)).matrix()
+        model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(m.sigma[ks], 2))
+        return gtsam.CustomFactor(model, keys + [A] + list(bias_keys), error)
 
 
 class SpatialFactors:
     """Builds the factors of the spatial model over preintegrated ``bins``."""
 
     def __init__(self, bins: Bins, latitude: float, sensor: SensorModel, compensation: str = "exact"):
-        if compensation not in COMPENSATIONS:
-            raise ValueError(f"compensation must be one of {COMPENSATIONS}, got {compensation!r}")
         self.bins = bins
-        self.compensation = compensation
+        self.compensation = check_compensation(compensation)
         self.omega = earth_rate_ned(latitude)
         self.t0 = float(bins.node_time[0])
         p = gtsam.PreintegratedRotationParams()
         p.setGyroscopeCovariance(np.diag(np.asarray(sensor.gyro.noise_density, dtype=float) ** 2))
         p.setOmegaCoriolis(np.zeros(3))  # exact: inertial frame; zeroth: the additive term in its own factor
         self.params = p
-        sb = np.maximum(np.asarray(sensor.gyro.bias_sigma, dtype=float), 1e-12)
-        self.bias_sigma = sb
+        self.bias_model = bm = BiasModel.from_triad(sensor.gyro)
+        self.varying, self.with_c = bm.varying, bm.has_turn_on_state
+        self.bias_sigma = np.maximum(bm.turn_on_sigma, MIN_BIAS_SIGMA)
         self._pims = [
             gtsam.PreintegratedAhrsMeasurements(p, bins.bias_hat, float(bins.dt[k]), gtsam.Rot3(bins.dR[k]), bins.J[k], bins.cov[k])
             for k in range(bins.K)
         ]
-        # "up" averaged over bin k in node-k body axes: exact, the inertial-frame up at mid-bin; in the
-        # navigation frame, up turned by the Earth over half a bin, Exp(ω_ie^n Δt/2)·(−ẑ)
-        if compensation == "exact":
-            up_ref = -Rotation.from_rotvec(np.outer(bins.t_mid - self.t0, self.omega)).as_matrix()[:, :, 2]
-        else:
-            up_ref = -Rotation.from_rotvec(np.outer(bins.t_mid - bins.node_time[:-1], self.omega)).as_matrix()[:, :, 2]
-        self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), 1e-9)
-        self.levelling = Levelling(bins, up_ref)
+        self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), MIN_ACCEL_BIAS_SIGMA)
+        self.levelling = Levelling(bins, bin_up_reference(self.omega, bins.t_mid, bins.node_time, compensation))
         self.zeroth = ZerothGyro(bins, self.omega)
+
+    # --- keys ------------------------------------------------------------------------------------
+    def bias_key(self, k: int) -> int:
+        """The gyro bias key in force at node k."""
+        return Bk(k) if self.varying else B
+
+    def bias_keys(self, k0: int, k1: int) -> list[int]:
+        """Bias keys of bins k0..k1−1: one per bin when the bias varies, else the one constant bias."""
+        return [Bk(k) for k in range(k0, k1)] if self.varying else [B]
 
     # --- factors ---------------------------------------------------------------------------------
     def bias_prior(self):
-        return gtsam.PriorFactorVector(B, self.bins.bias_hat * 0.0, gtsam.noiseModel.Diagonal.Sigmas(self.bias_sigma))
+        """The gyro bias prior: the turn-on prior on b_0, or with a turn-on state c the joint prior of
+        (b_0, c) (``scenarios.bias_model``: c ~ N(0, σ_c²), b_0 − c ~ N(0, σ_g²) on Gauss–Markov axes)."""
+        if not self.with_c:
+            return gtsam.PriorFactorVector(B, np.zeros(3), gtsam.noiseModel.Diagonal.Sigmas(self.bias_sigma))
+        gm = self.bias_model.gm_sigma > 0
+        # rows: [c (GM axes) | b_0 (other axes)], then [b_0 − c (GM axes) | c (other axes, free)]
+        Ab = np.vstack([np.diag(np.where(gm, 0.0, 1.0)), np.diag(np.where(gm, 1.0, 0.0))])
+        Ac = np.vstack([np.diag(np.where(gm, 1.0, 0.0)), np.diag(np.where(gm, -1.0, 1.0))])
+        sig = np.concatenate([self.bias_sigma, np.where(gm, np.maximum(self.bias_model.gm_sigma, MIN_BIAS_SIGMA), FREE_SIGMA)])
+        jf = gtsam.JacobianFactor(B, Ab, C, Ac, np.zeros(6), gtsam.noiseModel.Diagonal.Sigmas(sig))
+        return _linear(jf, (B, C))
+
+    def bias_steps(self, k0: int, k1: int) -> list:
+        """The bias transitions of bins k0..k1−1 (b_k → b_{k+1}), linear factors; none for a constant bias."""
+        if not self.varying:
+            return []
+        dt = self.bins.dt[k0:k1]
+        phi, one_minus, q = self.bias_model.transition(dt)
+        sig = np.maximum(np.sqrt(q), MIN_STEP_SIGMA)
+        out = []
+        for i, k in enumerate(range(k0, k1)):
+            noise = gtsam.noiseModel.Diagonal.Sigmas(sig[i])
+            if self.with_c:
+                jf = gtsam.JacobianFactor(Bk(k + 1), np.eye(3), Bk(k), -np.diag(phi[i]), C, -np.diag(one_minus[i]), np.zeros(3), noise)
+                out.append(_linear(jf, (Bk(k + 1), Bk(k), C)))
+            else:
+                out.append(gtsam.BetweenFactorVector(Bk(k), Bk(k + 1), np.zeros(3), noise))
+        return out
 
     def accel_bias_prior(self):
         return gtsam.PriorFactorVector(A, np.zeros(3), gtsam.noiseModel.Diagonal.Sigmas(self.accel_bias_sigma))
 
     def gyro(self, k0: int, k1: int | None = None):
         """The gyro factors of bins k0..k1−1 (of bin k0 alone by default): a list of stock AHRSFactors
-        (exact), or one blocked zeroth-order factor."""
+        (exact), or one blocked zeroth-order factor; with the bias transitions when the bias varies."""
         k1 = k0 + 1 if k1 is None else k1
         if self.compensation == "zeroth":
-            return [self.zeroth.factor(k0, k1)]
-        return [gtsam.AHRSFactor(R(k), R(k + 1), B, self._pims[k]) for k in range(k0, k1)]
+            return [self.zeroth.factor(k0, k1, self.bias_keys(k0, k1))] + self.bias_steps(k0, k1)
+        return [gtsam.AHRSFactor(R(k), R(k + 1), self.bias_key(k), self._pims[k]) for k in range(k0, k1)] + self.bias_steps(k0, k1)
 
     def level(self, k0: int, k1: int | None = None):
         """The levelling factor of bins k0..k1−1 (of bin k0 alone by default)."""
-        return self.levelling.factor(k0, k0 + 1 if k1 is None else k1)
+        k1 = k0 + 1 if k1 is None else k1
+        return self.levelling.factor(k0, k1, self.bias_keys(k0, k1))
 
     def graph(self, k_end: int) -> gtsam.NonlinearFactorGraph:
         """All factors using nodes 0..k_end."""
@@ -295,7 +306,7 @@ class SpatialFactors:
     def frame_to_nav(self, k: int) -> np.ndarray:
         """Matrix taking a graph attitude at node k to C_nb."""
         if self.compensation == "exact":
-            return _exp(self.omega * (self.bins.node_time[k] - self.t0)).T
+            return earth_turn(self.omega, self.bins.node_time[k] - self.t0)[0].T
         return np.eye(3)
 
     def nav_attitude(self, k: int, rot: gtsam.Rot3) -> np.ndarray:
@@ -307,22 +318,32 @@ class SpatialFactors:
     def step(self, k: int, Rk: np.ndarray, bias: np.ndarray) -> np.ndarray:
         """Graph attitude at node k+1 from node k by the bias-corrected preintegral."""
         b = self.bins
-        dR = b.dR[k] @ _exp(b.J[k] @ (np.asarray(bias) - b.bias_hat))
+        dR = b.dR[k] @ exp1(b.J[k] @ (np.asarray(bias) - b.bias_hat))
         if self.compensation == "exact":
             return Rk @ dR
         # where the zeroth-order factor is zero: R_{k+1} = R_k·Exp(Log ΔR − Δt·R_kᵀ·ω_ie^n)
-        return Rk @ _exp(_log_m(dR[None])[0] - b.dt[k] * (np.asarray(Rk).T @ self.omega))
+        return Rk @ exp1(so3_log(dR) - zeroth_order_earth_rotation(np.asarray(Rk), b.dt[k], self.omega))
+
+    def insert_bias(self, values: gtsam.Values, k: int, bias) -> None:
+        """Insert the gyro bias value of node k when the bias varies (node 0's is inserted by ``initial_values``)."""
+        if self.varying:
+            values.insert(Bk(k), np.asarray(bias, dtype=float))
 
     def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, accel_bias=None) -> gtsam.Values:
-        """Values for nodes 0..k_end propagated from C0 (C_nb at node 0) with gyro bias ``bias`` (rad/s);
-        accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
+        """Values for nodes 0..k_end propagated from C0 (C_nb at node 0) with gyro bias ``bias`` (rad/s) at
+        every node; accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
         v = gtsam.Values()
         Rk = self.from_nav(0, C0).matrix()
+        bias = np.asarray(bias, dtype=float)
         for k in range(k_end + 1):
             v.insert(R(k), gtsam.Rot3(Rk))
             if k < k_end:
                 Rk = self.step(k, Rk, bias)
-        v.insert(B, np.asarray(bias, dtype=float))
+        v.insert(B, bias)
+        for k in range(1, k_end + 1):
+            self.insert_bias(v, k, bias)
+        if self.with_c:
+            v.insert(C, bias)
         v.insert(A, np.zeros(3) if accel_bias is None else np.asarray(accel_bias, dtype=float))
         return v
 
@@ -330,3 +351,11 @@ class SpatialFactors:
         """C_nb at node k from the levelling of bin k and a given heading."""
         roll, pitch = level_from_specific_force(self.bins.up[min(k, self.bins.K - 1)])
         return quat_to_matrix(quat_from_euler_zyx(roll, pitch, heading))
+
+
+def _linear(jf: gtsam.JacobianFactor, keys) -> gtsam.LinearContainerFactor:
+    """A linear factor on Vector3 keys as a nonlinear one: exact, its linearisation point zero."""
+    lin = gtsam.Values()
+    for key in keys:
+        lin.insert(key, np.zeros(3))
+    return gtsam.LinearContainerFactor(jf, lin)

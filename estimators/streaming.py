@@ -11,7 +11,7 @@ the filters run the very same steps, the smoother the same graph. A batch-only e
 follower; ``make_follower`` refuses it with the reason.
 
 ``BinStream`` holds the samples of the bin being filled and hands out complete bins: the nodes are
-every ``round(bin_s/dt)`` samples from the first, as ``preintegration.node_indices`` lays them on a
+every ``round(bin_s/dt)`` samples from the first, as ``geometry.node_indices`` lays them on a
 whole record, so the bins of a stream are the bins of the record.
 """
 
@@ -62,7 +62,7 @@ class BinStream:
 
     def __init__(self, first: ImuRecord, bin_s: float):
         self.dt = float(first.dt)  # the sample period of the opening window fixes the bin layout
-        self.m = max(1, int(round(bin_s * (1.0 / self.dt))))  # samples per bin (preintegration.node_indices)
+        self.m = max(1, int(round(bin_s * (1.0 / self.dt))))  # samples per bin (geometry.node_indices)
         self.gyro_axes, self.accel_axes = first.gyro_axes, first.accel_axes
         self.meta = dict(first.meta)
         self._t, self._g, self._a = [first.time], [first.gyro], [first.accel]
@@ -96,7 +96,7 @@ class BinStream:
     def take(self, preintegrate: Callable[[ImuRecord], Bins], final: bool = False) -> Bins | None:
         """The complete bins held (None if there is none yet); keeps the samples from their last node on.
         ``final``: the record has ended — also the short last bin from the last node to the last sample,
-        as a record's last bin is (``preintegration.node_indices``)."""
+        as a record's last bin is (``geometry.node_indices``)."""
         j = (self.n_held - 1) // self.m
         if j >= 1:
             rec = self.held()

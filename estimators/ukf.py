@@ -1,5 +1,5 @@
 """``ukf``: error-state unscented Kalman filter (filterpy ``UnscentedKalmanFilter`` with
-``MerweScaledSigmaPoints``) over the preintegral bins, on the same models as ``ekf`` (``filter_models``).
+``MerweScaledSigmaPoints``) over the preintegral bins, on the same models as ``ekf`` (``filter_spatial``, ``filter_planar``).
 
 Parameterisation: the filter's state is the error around a nominal, reset to zero after each update
 (the error is injected into the nominal, and P gets the left-Jacobian reset). Sigma points are errors;
@@ -14,7 +14,7 @@ wraps planar angle increments. The sigma-point spread is ``alpha``: at α√n·�
 would wrap onto each other (the default 0.1 keeps a 104° heading σ's points within ±36°; measured, a
 wider spread does not help an unknown heading: α = 0.5 and 1 gave 1.8× and 27× the bound on random-yaw
 records). An unknown or wide initial heading is a Gaussian sum of ``heading_hypotheses`` UKFs, as in
-``ekf`` (``filter_models.run_bank``).
+``ekf`` (``filter_bank.run_bank``).
 
 filterpy evaluates fx, hx and the residuals one sigma point at a time; here the same algebra is
 batched (a subclass that evaluates ``compute_process_sigmas`` and ``cross_variance`` in one call, a
@@ -29,7 +29,8 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from .base import Estimate, Problem
 from .ekf import HEADING_HYPOTHESES, _FilterBase
-from .filter_models import PlanarModel, condition, gaussian_loglik, robust_sqrt, symmetrise
+from .filter_bank import condition, gaussian_loglik, robust_sqrt, symmetrise
+from .filter_planar import PlanarModel
 
 
 class _Points(MerweScaledSigmaPoints):

@@ -4,15 +4,16 @@ Computed from the truth, independently of any estimator: the Fisher information 
 alignment problem at the true trajectory, plus the priors of the sensor model.
 
 ``model="spatial"`` (the real system): unknowns are the attitude error φ_k (inertial frame, 3) at bin
-nodes, the gyro bias triad (constant, or per node as a random walk when the sensor model has bias
-instability or rate random walk) with its turn-on prior, and the accelerometer bias triad with its
-prior. Per bin k the gyros give φ_{k+1} − φ_k + A_k·b_g = w_k with A_k = ∫R^I dt and
+nodes, the gyro bias triad (constant, or per node with the transition of ``scenarios.bias_model`` when
+the sensor model has bias instability or rate random walk, and then the turn-on bias c as a state of
+its own where a Gauss–Markov part decays towards it) with its priors, and the accelerometer bias triad
+with its prior. Per bin k the gyros give φ_{k+1} − φ_k + A_k·b_g = w_k with A_k = ∫R^I dt and
 cov(w_k) = ∫R^I·diag(N²)·R^Iᵀ dt (the relative rotation known only through the gyros); the
 accelerometers give the "up" direction in body axes with noise VRW/√Δ per axis (levelling). No term
 carries absolute heading: heading is learned only from the Earth rate.
 
 ``model="planar"`` (the paper's §V): a level platform with one horizontal gyro (x) and one yaw gyro
-(z); unknowns ψ_k at nodes and the biases b_x, b_z.
+(z); unknowns ψ_k at nodes and the biases b_x, b_z (per node when they vary, as in the spatial model).
 
 ``rotation="known"`` replaces the gyro-derived relative rotation by the exact one (a turntable): the
 unknowns are one heading offset and the bias, which gives the closed forms of docs/design.md, "The bound"
@@ -30,18 +31,30 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from .bias_model import BiasModel
 from .earth import OMEGA_IE, earth_rate_ned, heading_jacobian_body, normal_gravity
+from .geometry import (
+    UNIFORM_HEADING_SIGMA,
+    node_at,
+    node_indices,
+    quat_from_euler_zyx,
+    quat_from_rotvec,
+    quat_mul,
+    quat_to_matrix,
+    skew,
+)
+from .measurement import up_reference
 from .record import Truth
-from .rotations import quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_to_matrix, skew
 from .sensors import SensorModel
 
-UNOBSERVABLE_SIGMA = np.pi / np.sqrt(3.0)  # σ of a heading uniform on the circle
+UNOBSERVABLE_SIGMA = UNIFORM_HEADING_SIGMA  # a bound above the σ of a heading uniform on the circle is no bound
 # negligible priors (information, physical units) that keep a singular problem solvable; a direction
 # held only by them comes out with σ far above UNOBSERVABLE_SIGMA and is reported as inf
 WEAK_ANGLE_INFO = 1e-8  # σ = 10⁴ rad
 WEAK_GYRO_BIAS_INFO = 1e-2  # σ = 10 rad/s
 WEAK_ACCEL_BIAS_INFO = 1e-6  # σ = 1000 m/s²
 KNOWN_INFO_SIGMA = 1e-12  # a prior σ of 0 ("known") is taken as this
+MIN_STEP_VARIANCE = 1e-24  # (rad/s)²: a bias step of variance 0 (an axis that does not vary) is taken as this
 
 
 @dataclass
@@ -105,20 +118,6 @@ class _Info:
         return np.einsum("ij,ij->j", E, X)
 
 
-def _node_layout(n: int, rate: float, bin_s: float):
-    m = max(1, int(round(bin_s * rate)))
-    nodes = np.arange(0, n, m)
-    if nodes[-1] != n - 1:
-        nodes = np.append(nodes, n - 1)
-    return nodes
-
-
-def _eval_nodes(truth_time, nodes, eval_times):
-    t_nodes = truth_time[nodes]
-    k = np.searchsorted(t_nodes, np.asarray(eval_times, dtype=float) + 1e-9, side="right") - 1
-    return np.clip(k, 0, nodes.size - 1)
-
-
 def bound_model(truth: Truth) -> str | None:
     """The measurement model a truth's gyro axes allow: "spatial" (triad), "planar" (x and z), else None."""
     g = truth.sensor.gyro.present
@@ -156,7 +155,7 @@ def heading_bound(
         return _bound_known_rotation(truth, sensor, eval_times, model, bin_s, gyro_bias_prior)
     if rotation != "gyro":
         raise ValueError(f"rotation must be 'gyro' or 'known', got {rotation!r}")
-    nodes = _node_layout(n, rate, bin_s)
+    nodes = node_indices(n, rate, bin_s)
     if model == "planar":
         return _bound_planar(truth, sensor, eval_times, nodes, gyro_bias_prior)
     return _bound_spatial(truth, sensor, eval_times, nodes, gyro_bias_prior, accel_bias_prior)
@@ -167,6 +166,35 @@ def _bias_prior_info(sigma, enabled):
     if not enabled:
         return np.zeros(3)
     return 1.0 / np.maximum(s, KNOWN_INFO_SIGMA) ** 2  # σ = 0: bias known
+
+
+def _bias_chain(info, bm: BiasModel, gb, c_idx, Dt, tag, prior_info):
+    """The bias model's information (``scenarios.bias_model``) over K steps of lengths Dt (K,): the
+    transition b_{k+1} − φ·b_k − (1 − φ)·c = w, the turn-on prior (``prior_info``, on c where it is a
+    state, else on b_0) and the stationary start b_0 − c ~ N(0, σ_g²). gb(k) gives the (m, d) indices
+    of the per-node biases, c_idx the (d,) indices of c (None when c is no state)."""
+    K, d = Dt.size, bm.turn_on_sigma.size
+    k = np.arange(K)
+    phi, one_minus, q = bm.transition(Dt)
+    Qi = 1.0 / np.maximum(q, MIN_STEP_VARIANCE)
+    diag = lambda x: np.einsum("ki,ij->kij", x, np.eye(d))
+    info.add(gb(k + 1), gb(k + 1), diag(Qi), tag)
+    info.add(gb(k), gb(k), diag(phi**2 * Qi), tag)
+    info.add_sym(gb(k + 1), gb(k), diag(-phi * Qi), tag)
+    first = gb(np.array([0]))
+    if c_idx is None:
+        info.add(first, first, np.diag(prior_info)[None], 0)
+        return
+    cc = np.broadcast_to(c_idx, (K, d))
+    info.add(cc, cc, diag(one_minus**2 * Qi), tag)
+    info.add_sym(gb(k + 1), cc, diag(-one_minus * Qi), tag)
+    info.add_sym(gb(k), cc, diag(phi * one_minus * Qi), tag)
+    gm = bm.gm_sigma > 0
+    s_info = np.where(gm, 1.0 / np.where(gm, bm.gm_sigma, 1.0) ** 2, 0.0)  # b_0 − c ~ N(0, σ_g²)
+    c0 = c_idx[None]
+    info.add(c0, c0, np.diag(np.where(gm, prior_info, 0.0) + s_info)[None], 0)
+    info.add(first, first, np.diag(np.where(gm, s_info, prior_info))[None], 0)  # no decay: the prior is on b_0
+    info.add_sym(first, c0, np.diag(-s_info)[None], 0)
 
 
 def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
@@ -180,11 +208,13 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     R = quat_to_matrix(q_i)
     K = nodes.size - 1
     N2 = np.asarray(sensor.gyro.noise_density) ** 2
-    q_walk = sensor.gyro.bias_walk_psd()
-    walk = bool(np.any(q_walk > 0))
-    # variable layout: [accel bias (3), gyro bias (3) if constant] then per node [φ_k (3), b_k (3) if walking]
-    g0 = 3 if walk else 6
+    bm = BiasModel.from_triad(sensor.gyro)
+    walk, with_c = bm.varying, bm.has_turn_on_state
+    # variable layout: [accel bias (3), c (3) if a separate state, gyro bias (3) if constant] then per
+    # node [φ_k (3), b_k (3) if varying]
+    g0 = 6 if (with_c or not walk) else 3
     nb = 6 if walk else 3
+    c_idx = np.arange(3, 6) if with_c else None
 
     def phi(k):
         return g0 + nb * np.asarray(k)[..., None] + np.arange(3)
@@ -198,6 +228,8 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     weak = np.full(size, WEAK_ANGLE_INFO)
     weak[:3] = WEAK_ACCEL_BIAS_INFO
     weak[gb(np.arange(K + 1)).ravel()] = WEAK_GYRO_BIAS_INFO
+    if c_idx is not None:
+        weak[c_idx] = WEAK_GYRO_BIAS_INFO
     info = _Info(lambda k_end: g0 + nb * (k_end + 1), weak)
     # gyro factors, bin k: samples nodes[k]+1 .. nodes[k+1]
     seg = np.repeat(np.arange(K), np.diff(nodes))
@@ -217,23 +249,16 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     info.add_sym(phi(k), gb(k), -WiA, tag)
     info.add_sym(phi(k + 1), gb(k), WiA, tag)
     info.add(gb(k), gb(k), np.swapaxes(A, 1, 2) @ WiA, tag)
-    if walk:
-        Dt = t[nodes[1:]] - t[nodes[:-1]]
-        Qi = 1.0 / (q_walk[None, :] * Dt[:, None])
-        Qi = np.where(np.isfinite(Qi), Qi, 0.0)
-        Dq = np.einsum("ki,ij->kij", Qi, np.eye(3))
-        info.add(gb(k), gb(k), Dq, tag)
-        info.add(gb(k + 1), gb(k + 1), Dq, tag)
-        info.add_sym(gb(k), gb(k + 1), -Dq, tag)
-    # bias priors (the turn-on prior applies to the first bias node)
     pg = _bias_prior_info(sensor.gyro.bias_sigma, gyro_prior)
-    info.add(gb(np.array([0])), gb(np.array([0])), np.diag(pg)[None], 0)
+    if walk:
+        _bias_chain(info, bm, gb, c_idx, t[nodes[1:]] - t[nodes[:-1]], tag, pg)
+    else:
+        info.add(gb(np.array([0])), gb(np.array([0])), np.diag(pg)[None], 0)
     pa = _bias_prior_info(sensor.accel.bias_sigma, accel_prior)
     info.add(np.arange(3)[None], np.arange(3)[None], np.diag(pa)[None], 0)
     # levelling, bin k attached to node k: z = R_kᵀ u_k + P⊥ M̄_k b_a / g + noise, u_k = "up" in the inertial frame
     g = normal_gravity(lat)
-    t_mid = 0.5 * (t[nodes[:-1]] + t[nodes[1:]]) - t[0]
-    u = -quat_to_matrix(quat_from_rotvec(np.outer(t_mid, w_ie)))[:, :, 2]
+    u = up_reference(w_ie, 0.5 * (t[nodes[:-1]] + t[nodes[1:]]), t[0])
     Rk = R[nodes[:-1]]
     Hphi = np.einsum("kji,kjl->kil", Rk, skew(u))  # R_kᵀ [u]×
     zb = np.einsum("kji,kj->ki", Rk, u)
@@ -256,7 +281,7 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     # heading functionals
     j_body = heading_jacobian_body(quat_to_matrix(q_n[nodes]))
     j = np.einsum("kij,kj->ki", R[nodes], j_body)
-    ke = _eval_nodes(t, nodes, eval_times)
+    ke = node_at(t[nodes], eval_times)
     init, curr = np.empty(ke.size), np.empty(ke.size)
     for i, kk in enumerate(ke):
         if kk == 0:
@@ -280,16 +305,27 @@ def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
     psi_mid = np.angle(np.exp(1j * truth.yaw[s_idx - 1]) + np.exp(1j * truth.yaw[s_idx]))
     Dt = t[nodes[1:]] - t[nodes[:-1]]
     Sint = np.bincount(seg, weights=np.sin(psi_mid) * dt[s_idx], minlength=K)
-    # layout: [b_x, b_z, ψ_0 .. ψ_K]
-    weak = np.full(2 + K + 1, WEAK_ANGLE_INFO)
-    weak[:2] = WEAK_GYRO_BIAS_INFO
-    info = _Info(lambda k_end: 2 + k_end + 1, weak)
+    bm = BiasModel.from_triad(sensor.gyro, axes=[0, 2])
+    walk, with_c = bm.varying, bm.has_turn_on_state
+    # layout: constant biases [b_x, b_z, ψ_0 .. ψ_K]; varying [c_x, c_z if a state] then per node [ψ_k, b_x,k, b_z,k]
+    g0 = 2 if (with_c or not walk) else 0
+    nb = 3 if walk else 1
+    size = g0 + nb * (K + 1)
     k = np.arange(K)
     tag = k + 1
-    one = lambda x: np.asarray(x, dtype=float).reshape(-1, 1, 1)  # noqa: E731
-    p = lambda kk: (2 + np.asarray(kk)).reshape(-1, 1)  # noqa: E731
-    bx = np.zeros((K, 1), dtype=int)
-    bz = np.ones((K, 1), dtype=int)
+    one = lambda x: np.asarray(x, dtype=float).reshape(-1, 1, 1)
+    p = lambda kk: (g0 + nb * np.asarray(kk)).reshape(-1, 1)
+
+    def gb(kk):  # (m, 2): [b_x, b_z] at nodes kk
+        if walk:
+            return g0 + nb * np.asarray(kk)[..., None] + np.array([1, 2])
+        return np.broadcast_to(np.array([0, 1]), np.shape(kk) + (2,))
+
+    weak = np.full(size, WEAK_ANGLE_INFO)
+    weak[gb(np.arange(K + 1)).ravel()] = WEAK_GYRO_BIAS_INFO
+    weak[:g0] = WEAK_GYRO_BIAS_INFO
+    info = _Info(lambda k_end: g0 + nb * (k_end + 1), weak)
+    bx, bz = gb(k)[:, :1], gb(k)[:, 1:]
     # yaw: ψ_{k+1} − ψ_k + Δ b_z = w, var Nz² Δ
     wy = 1.0 / (max(Nz2, 1e-24) * Dt)
     info.add(p(k), p(k), one(wy), tag)
@@ -304,16 +340,18 @@ def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
     info.add(p(k), p(k), one(wx * Jp**2), tag)
     info.add_sym(p(k), bx, one(wx * Jp * Dt), tag)
     info.add(bx, bx, one(wx * Dt**2), tag)
-    pg = _bias_prior_info(sensor.gyro.bias_sigma, gyro_prior)
-    info.add(np.array([[0]]), np.array([[0]]), one(pg[0]), 0)
-    info.add(np.array([[1]]), np.array([[1]]), one(pg[2]), 0)
-    ke = _eval_nodes(t, nodes, eval_times)
+    pg = _bias_prior_info(sensor.gyro.bias_sigma, gyro_prior)[[0, 2]]
+    if walk:
+        _bias_chain(info, bm, gb, np.array([0, 1]) if with_c else None, Dt, tag, pg)
+    else:
+        info.add(gb(np.array([0])), gb(np.array([0])), np.diag(pg)[None], 0)
+    ke = node_at(t[nodes], eval_times)
     init, curr = np.empty(ke.size), np.empty(ke.size)
     for i, kk in enumerate(ke):
         if kk == 0:
             init[i] = curr[i] = np.inf
             continue
-        init[i], curr[i] = info.variance(int(kk), [(np.array([2]), np.array([1.0])), (np.array([2 + kk]), np.array([1.0]))])
+        init[i], curr[i] = info.variance(int(kk), [(p(0)[0], np.array([1.0])), (p(kk)[0], np.array([1.0]))])
     return HeadingBound(np.asarray(eval_times), _inverse_or_inf(init), _inverse_or_inf(curr))
 
 

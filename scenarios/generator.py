@@ -15,11 +15,10 @@ import numpy as np
 
 from . import motion
 from .earth import earth_rate_ned, gravity_ned
+from .geometry import quat_from_euler_zyx, quat_from_rotvec, quat_mul_components, wrap_angle
 from .record import ImuRecord, Truth
-from .rotations import quat_from_euler_zyx, quat_from_rotvec, quat_mul_components
 from .sensors import SensorModel, TriadErrors
 from .spec import ScenarioSpec
-from .units import wrap_angle
 
 # child streams of a run's SeedSequence
 _HEADING, _MOTION, _GYRO_BIAS, _GYRO_NOISE, _GYRO_DRIFT, _ACCEL_BIAS, _ACCEL_NOISE, _ACCEL_DRIFT, _VIBRATION, _GYRO_RRW, _ACCEL_RRW = range(11)

@@ -43,12 +43,6 @@ class TriadErrors:
             object.__setattr__(self, "bias", _triple(self.bias))
         object.__setattr__(self, "present", tuple(bool(p) for p in np.broadcast_to(self.present, (3,))))
 
-    def bias_walk_psd(self) -> np.ndarray:
-        """Bias random-walk PSD per axis ((unit/s)²/s) equivalent over short spans: 2σ²/τ + K²."""
-        tau = np.asarray(self.correlation_time)
-        q = 2.0 * np.asarray(self.instability) ** 2 / np.where(tau > 0, tau, np.inf)
-        return q + np.asarray(self.random_walk) ** 2
-
     def prior(self) -> "TriadErrors":
         """The same triad as a noise model of priors only: no fixed (realised) bias, no scale error."""
         return replace(self, bias=None, scale_factor=(0.0, 0.0, 0.0))

@@ -60,17 +60,3 @@ def sample_sigma_to_density(sigma, rate_hz):
 
 def density_to_sample_sigma(density, rate_hz):
     return np.asarray(density, dtype=float) * np.sqrt(rate_hz)
-
-
-def wrap_angle(a):
-    """Wrap radians to (−π, π]."""
-    a = np.asarray(a, dtype=float)
-    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
-
-
-def wrap_deg(a):
-    """Wrap degrees to (−180°, 180°]."""
-    a = np.asarray(a, dtype=float)
-    w = np.mod(a + 180.0, 360.0) - 180.0
-    return np.where(w == -180.0, 180.0, w)

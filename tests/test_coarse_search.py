@@ -13,14 +13,19 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-
-from northbench.estimators.lm import CoarseSearch, global_start, lm_params, node_at, spatial_noise
+from northbench.estimators.heading_search import (
+    CoarseSearch,
+    global_start,
+    lm_params,
+    spatial_noise,
+)
 from northbench.estimators.preintegration import preintegrate
 from northbench.estimators.rigid import RigidProblem, prefix_products
 from northbench.estimators.spatial_graph import A, B, R, SpatialFactors, _exp_m
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.crlb import heading_bound
 from northbench.scenarios.earth import heading_from_matrix
+from northbench.scenarios.geometry import node_at
 
 
 @pytest.fixture(scope="module")

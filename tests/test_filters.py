@@ -227,7 +227,8 @@ def test_heading_hypotheses():
 
 
 def test_prior_helpers():
-    from northbench.estimators.filter_models import UNKNOWN_HEADING_SIGMA, heading_hypotheses, mixture_report, resolve_initial_heading
+    from northbench.estimators.filter_bank import heading_hypotheses, mixture_report, resolve_initial_heading
+    from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA as UNKNOWN_HEADING_SIGMA
 
     assert resolve_initial_heading(None, None) == (0.0, UNKNOWN_HEADING_SIGMA)
     assert np.isclose(np.degrees(UNKNOWN_HEADING_SIGMA), 103.923, atol=1e-3)

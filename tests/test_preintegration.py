@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from northbench.estimators.preintegration import MAX_BIN_S, MIN_BIN_S, earth_rate_compensation, preintegrate
+from northbench.estimators.preintegration import MAX_BIN_S, MIN_BIN_S, preintegrate
+from northbench.scenarios.measurement import check_compensation, exact_earth_rotation, zeroth_order_earth_rotation
 from northbench.scenarios import ScenarioSpec, generate
 from .test_scenarios import prefix_product  # the scipy reference scan shared with the scenario tests
 
@@ -167,8 +168,8 @@ def test_earth_rate_compensation_on_fast_carousel():
         # truth: level carousel, R(τ)ᵀω = [Ω_h cos ψ, −Ω_h sin ψ, −Ω sin L], ψ = ψ0 + r·τ, in closed form
         pi, pj = psi0 + r * t_i, psi0 + r * t_j
         true = np.column_stack([Oh * (np.sin(pj) - np.sin(pi)) / r, Oh * (np.cos(pj) - np.cos(pi)) / r, -Ov * (t_j - t_i)])
-        exact = earth_rate_compensation(bins, R_i, w, "exact")
-        zeroth = earth_rate_compensation(bins, R_i, w, "zeroth")
+        exact = exact_earth_rotation(R_i, bins.M, w)
+        zeroth = zeroth_order_earth_rotation(R_i, bins.dt, w)
         scale = OMEGA * bins.dt[:, None]
         # exact: M·R_iᵀω with M from the gyro (inertial ΔR) is the nav-frame integral exactly, because
         # Exp(−ω_ie τ)·ω_ie = ω_ie; what remains is the trapezoid rule, θ²/12 ≈ 2.5e-7 per sample
@@ -183,7 +184,7 @@ def test_earth_rate_compensation_on_fast_carousel():
     assert np.all(np.diff(worst_zeroth) > 0)  # grows with bin length
     assert worst_zeroth[-1] > 0.5 * math.cos(lat * DEG) * 60.0  # 60 s bins: the whole horizontal term is wrong
     with pytest.raises(ValueError):
-        earth_rate_compensation(bins, R_i, w, "first")
+        check_compensation("first")
 
 
 @pytest.mark.parametrize("bin_s", [1.0, 60.0])
