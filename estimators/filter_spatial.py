@@ -34,7 +34,7 @@ import numpy as np
 from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.earth import earth_rate_ned, heading_from_matrix, heading_jacobian_body, level_from_specific_force
 from northbench.scenarios.geometry import cross, exp1, jr_inv_apply, left_jacobian, quat_from_euler_zyx, quat_to_matrix, rotate, skew, so3_exp, so3_log, wrap_rotvec
-from northbench.scenarios.measurement import Levelling, bin_up_reference, earth_turn, zeroth_order_earth_rotation
+from northbench.scenarios.measurement import Levelling, earth_turn, up_reference, zeroth_order_earth_rotation
 
 from .preintegration import Bins, preintegrate
 
@@ -111,7 +111,7 @@ class SpatialModel:
         self.k0 = int(k0)
         self.K = self.k0 + b.K
         # levelling measurements (all bins at once; "up" as the smoothers: ``scenarios.measurement``)
-        self.up_ref = bin_up_reference(self.omega, b.t_mid, b.node_time, self.compensation)
+        self.up_ref = up_reference(self.omega, b.t_mid, self.t0 if self.compensation == "exact" else b.node_time[:-1])
         L = Levelling.from_bins(b, self.up_ref)
         self.g, self.Pk, self.z, self.PA, self.PG = L.g, L.P, L.z, L.PM, L.PG
         self.Rm = L.sigma**2

@@ -14,12 +14,14 @@ from dataclasses import fields
 
 import numpy as np
 
+from northbench.scenarios.measurement import Levelling as LevellingModel
+
 from .preintegration import Bins
 from .spatial_graph import Levelling, SpatialFactors, ZerothGyro
 from .streaming import NODE_FIELDS, RECORD_FIELDS
 
 _BIN_FIELDS = tuple(f.name for f in fields(Bins) if f.name not in NODE_FIELDS + RECORD_FIELDS)
-_LEVEL_FIELDS = ("P", "g", "u", "Pf", "PM", "PG", "sigma")
+_LEVEL_FIELDS = ("P", "g", "u", "z", "PM", "PG", "sigma")  # scenarios.measurement.Levelling
 TRIM_STEP = 256  # nodes dropped at a time by forget_before
 
 
@@ -115,7 +117,7 @@ class GrowingFactors(SpatialFactors):
         for name in _BIN_FIELDS:
             buf.append(name, getattr(bins, name))
         for name in _LEVEL_FIELDS:
-            buf.append(name, getattr(lev, name))
+            buf.append(name, getattr(lev.model, name))
         self._views()
 
     def _views(self) -> None:
@@ -126,9 +128,7 @@ class GrowingFactors(SpatialFactors):
             gyro_axes=self.bins.gyro_axes,
         )
         whole = Levelling.__new__(Levelling)  # the same terms, over the buffers (no recomputation)
-        for name in _LEVEL_FIELDS:
-            setattr(whole, name, buf.view(name))
-        whole.b_hat = self.levelling.b_hat
+        whole.model = LevellingModel(**{name: buf.view(name) for name in _LEVEL_FIELDS}, b_hat=self.levelling.model.b_hat)
         self.levelling = whole
         self.zeroth = ZerothGyro(self.bins, self.omega)
 
@@ -151,7 +151,7 @@ class GrowingFactors(SpatialFactors):
         lev = seg.levelling
         if self.compensation == "exact":  # the segment's up is referred to its own start; the record's to t0
             turn = self.frame_to_nav(self.bins.K).T  # Exp(ω_ie^n·(t_K − t0)), t_K the segment's start
-            lev.u = lev.u @ turn.T
+            lev.model.u = lev.model.u @ turn.T
         offset = int(self.bins.node_index[-1])
         new = Bins(**{f.name: getattr(new, f.name) for f in fields(Bins)})
         new.node_index = new.node_index + offset

@@ -47,7 +47,7 @@ class RigidProblem:
     """
 
     def __init__(self, F: SpatialFactors, k_end: int):
-        L, b = F.levelling, F.bins
+        L, b = F.levelling.model, F.bins
         n = int(k_end)
         self.n = n
         self.zeroth = F.compensation == "zeroth"
@@ -58,7 +58,7 @@ class RigidProblem:
         self.h_bias = 1e-7 / max(float(b.node_time[n] - b.node_time[0]), 1e-3)  # finite-difference steps
         w = 1.0 / L.sigma[:n]
         self.gP = (L.g[:n] * w)[:, None, None] * L.P[:n]  # (n, 2, 3), whitened
-        self.Pf = L.Pf[:n] * w[:, None]
+        self.Pf = L.z[:n] * w[:, None]
         self.PM = L.PM[:n] * w[:, None, None]
         self.PG = L.PG[:n] * w[:, None, None]
         self.u = L.u[:n]

@@ -174,9 +174,6 @@ class Levelling:
 
     def __init__(self, bins: Bins, up_ref: np.ndarray):
         self.model = LevellingModel.from_bins(bins, up_ref)
-        m = self.model
-        # the views the rigid reduction reads
-        self.P, self.g, self.u, self.Pf, self.PM, self.PG, self.sigma = m.P, m.g, m.u, m.z, m.PM, m.PG, m.sigma
 
     def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         n = k1 - k0
@@ -184,7 +181,7 @@ class Levelling:
         keys = [R(k) for k in range(k0, k1)]
         per_bin = len(bias_keys) > 1
         ks = slice(k0, k1)
-        u, z, PM, PG = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks]
+        u, z, PM, PG, P, g = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks], m.P[ks], m.g[ks]
         PMs, PGneg = PM.reshape(2 * n, 3), -PG
         rows = np.arange(n)
 
@@ -194,7 +191,7 @@ class Levelling:
             ba = values.atVector(A)
             bg = np.array([values.atVector(key) for key in bias_keys])
             if per_bin:
-                e = m.g[ks, None] * np.einsum("kij,kj->ki", m.P[ks], p) + PM @ ba - np.einsum("kij,kj->ki", PG, bg - m.b_hat) - z
+                e = g[:, None] * np.einsum("kij,kj->ki", P, p) + PM @ ba - np.einsum("kij,kj->ki", PG, bg - m.b_hat) - z
             else:
                 e = m.predict(p, ba, bg[0], ks) - z
             if H is not None:
@@ -207,7 +204,7 @@ class Levelling:
                 _bias_block(H, n, 2, PGneg, per_bin, n + 1)
             return e.reshape(-1)
 
-        model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(m.sigma[ks], 2))
+        model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(np.asarray(m.sigma[ks]), 2))
         return gtsam.CustomFactor(model, keys + [A] + list(bias_keys), error)
 
 

@@ -98,8 +98,8 @@ class Levelling:
     def predict(self, Rt_u: np.ndarray, accel_bias, gyro_bias, k=slice(None)) -> np.ndarray:
         """Predicted P·f of bins k, (K, 2), for R_kᵀ·u_k (K, 3) and the biases (3,) (rad/s, m/s²)."""
         db = np.asarray(gyro_bias, dtype=float) - self.b_hat
-        return self.g[k, None] * np.einsum("kij,kj->ki", self.P[k], Rt_u) + self.PM[k] @ accel_bias - self.PG[k] @ db
+        return self.g[k][:, None] * np.einsum("kij,kj->ki", self.P[k], Rt_u) + self.PM[k] @ accel_bias - self.PG[k] @ db
 
     def attitude_jacobian(self, Rt_u: np.ndarray, k=slice(None)) -> np.ndarray:
         """∂(predicted)/∂θ of a right (body) perturbation R → R·Exp(θ): g·P·[Rᵀu]×, (K, 2, 3)."""
-        return self.g[k, None, None] * (self.P[k] @ skew(Rt_u))
+        return self.g[k][:, None, None] * (self.P[k] @ skew(Rt_u))

@@ -21,11 +21,11 @@ from northbench.estimators.heading_search import (
 )
 from northbench.estimators.preintegration import preintegrate
 from northbench.estimators.rigid import RigidProblem, prefix_products
-from northbench.estimators.spatial_graph import A, B, R, SpatialFactors, _exp_m
+from northbench.estimators.spatial_graph import A, B, R, SpatialFactors
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.crlb import heading_bound
 from northbench.scenarios.earth import heading_from_matrix
-from northbench.scenarios.geometry import node_at
+from northbench.scenarios.geometry import node_at, so3_exp
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def _wrap(x):
 
 def test_prefix_products_equal_the_sequential_product():
     rng = np.random.default_rng(3)
-    A_ = _exp_m(rng.normal(scale=0.5, size=(37, 3)))
+    A_ = so3_exp(rng.normal(scale=0.5, size=(37, 3)))
     Q = prefix_products(A_)
     ref = np.eye(3)
     for k in range(A_.shape[0] + 1):
@@ -70,7 +70,7 @@ def test_batched_zeroth_chains_equal_each_chain_alone(low_noise):
     rec, truth, bins = low_noise
     rp = RigidProblem(SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth"), bins.K)
     rng = np.random.default_rng(5)
-    R0s = np.array([_exp_m(rng.normal(scale=0.3, size=(1, 3)))[0] @ _exp_m(np.array([[0.0, 0.0, psi]]))[0] for psi in (0.0, 2.0, -2.5)])
+    R0s = np.array([so3_exp(rng.normal(scale=0.3, size=(1, 3)))[0] @ so3_exp(np.array([[0.0, 0.0, psi]]))[0] for psi in (0.0, 2.0, -2.5)])
     biases = rng.normal(scale=1e-5, size=(3, 3))
     batch = rp.chains_zeroth(R0s, biases)
     for i in range(3):
@@ -82,11 +82,11 @@ def test_zeroth_factor_keeps_no_stale_bias_term(low_noise):
     Jacobians must equal those of a factor that has never been evaluated."""
     rec, truth, bins = low_noise
     F = SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth")
-    used = F.zeroth.factor(0, 10)
+    used = F.zeroth.factor(0, 10, F.bias_keys(0, 10))
     for b in (np.zeros(3), np.array([3e-5, -2e-5, 1e-5]), np.zeros(3)):
         v = F.initial_values(F.level_attitude(0.4), np.array([1e-5, 0.0, -1e-5]), 10)
         v.update(B, b)
-        fresh = F.zeroth.factor(0, 10)
+        fresh = F.zeroth.factor(0, 10, F.bias_keys(0, 10))
         assert used.error(v) == fresh.error(v)
         lu, lf = used.linearize(v), fresh.linearize(v)
         assert np.array_equal(lu.jacobian()[0], lf.jacobian()[0]) and np.array_equal(lu.jacobian()[1], lf.jacobian()[1])
@@ -97,7 +97,7 @@ def test_rigid_cost_is_the_graph_error_on_the_chain(low_noise, compensation):
     """On the propagated chain every gyro factor is zero, so ½Σr² must equal gtsam's graph.error."""
     rec, truth, bins = low_noise
     F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
-    k = node_at(bins.node_time, 60.0)
+    k = int(node_at(bins.node_time, 60.0))
     rp = RigidProblem(F, k)
     C0 = F.level_attitude(0.3)
     b, a = np.array([2e-6, -1e-6, 3e-6]), np.array([1e-3, -2e-3, 5e-4])
@@ -109,7 +109,7 @@ def test_rigid_cost_is_the_graph_error_on_the_chain(low_noise, compensation):
 def test_rigid_jacobian_matches_central_differences(low_noise, compensation):
     rec, truth, bins = low_noise
     F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
-    rp = RigidProblem(F, node_at(bins.node_time, 60.0))
+    rp = RigidProblem(F, int(node_at(bins.node_time, 60.0)))
     C0, b, a = F.level_attitude(0.3), np.array([2e-6, -1e-6, 3e-6]), np.array([1e-3, -2e-3, 5e-4])
     r, H = rp.residuals(C0, b, a)
     steps = [1e-6] * 3 + [1e-8] * 3 + [1e-5] * 3
@@ -118,7 +118,7 @@ def test_rigid_jacobian_matches_central_differences(low_noise, compensation):
         d[i] = h
 
         def at(s):
-            return rp.residuals(_exp_m(s * d[None, 0:3])[0] @ C0, b + s * d[3:6], a + s * d[6:9], jacobian=False)
+            return rp.residuals(so3_exp(s * d[None, 0:3])[0] @ C0, b + s * d[3:6], a + s * d[6:9], jacobian=False)
 
         fd = (at(1.0) - at(-1.0)) / (2 * h)
         # forward differences (zeroth) carry an O(h) error; analytic (exact) agrees to roundoff
@@ -147,7 +147,7 @@ def test_full_graph_converges_in_few_iterations_from_the_global_start(low_noise)
     rec, truth, bins = low_noise
     F = SpatialFactors(bins, truth.latitude, truth.sensor, "exact")
     search = CoarseSearch(rec, truth.latitude, truth.sensor)
-    k = node_at(bins.node_time, 60.0)
+    k = int(node_at(bins.node_time, 60.0))
     g = F.graph(k)
     C0, b, a, _ = global_start(search, RigidProblem(F, k), bins.node_time[k])
     v0 = F.initial_values(C0, b, k, accel_bias=a)

@@ -157,8 +157,8 @@ def test_the_growing_graph_is_the_graph_of_the_concatenated_bins(comp):
     for a, b in zip(cuts[1:-1], cuts[2:]):
         G.extend(preintegrate(_slice(rec, a - 1, b), 1.0, **kw))  # a segment starts at the last node's sample
     assert G.bins.K == whole.bins.K
-    for name in ("P", "g", "u", "Pf", "PM", "PG", "sigma"):
-        np.testing.assert_allclose(getattr(G.levelling, name), getattr(whole.levelling, name), rtol=1e-12, atol=1e-14, err_msg=name)
+    for name in ("P", "g", "u", "z", "PM", "PG", "sigma"):
+        np.testing.assert_allclose(getattr(G.levelling.model, name), getattr(whole.levelling.model, name), rtol=1e-12, atol=1e-14, err_msg=name)
     np.testing.assert_array_equal(G.bins.node_index, whole.bins.node_index)
     k_end = whole.bins.K
     v = whole.initial_values(whole.level_attitude(0.7), np.full(3, 1e-6), k_end)
