@@ -20,6 +20,9 @@ TACTICAL = {"grade": "tactical", "latitude_deg": 40.0, "duration_s": 600.0, "rat
 CAROUSEL = {**TACTICAL, "motion": "carousel", "yaw_rate_deg_s": 6.0}
 RANDOM_YAW = {**TACTICAL, "motion": "random-yaw", "bandwidth": 5.0}
 STATIC_NAV = {"motion": "static", "grade": "navigation", "latitude_deg": 40.0, "duration_s": 600.0, "rate_hz": 100.0}
+# 30 min of tactical random yaw with a Gauss–Markov bias instability (σ 0.3°/h, τ 300 s) on top of the
+# turn-on bias: every family and the bound carry the same time-varying bias (scenarios.bias_model)
+BIAS_INSTABILITY = {**RANDOM_YAW, "duration_s": 1800.0, "gyro_instability_deg_h": 0.3, "gyro_correlation_time_s": 300.0}
 
 RUNS = 50
 
@@ -36,6 +39,11 @@ ROWS = [
     # zeroth order at 10-s bins on a fast carousel shows the integration limit (heading frozen at the bin start)
     ("carousel-lm-10s-zeroth", CAROUSEL, "lm", {"bin_s": 10.0, "compensation": "zeroth"}, 10, "rms/crlb>=", 5.0),
     ("carousel-isam2-10s-zeroth", CAROUSEL, "isam2", {"bin_s": 10.0, "compensation": "zeroth"}, 10, "rms/crlb>=", 5.0),
+    # a time-varying bias: smoothers and filters in the constant-bias rows' efficiency and NEES bands
+    ("bias-instability-lm", BIAS_INSTABILITY, "lm", {}, RUNS, "rms/crlb", 1.2),
+    ("bias-instability-isam2", BIAS_INSTABILITY, "isam2", {}, RUNS, "rms/crlb", 1.2),
+    ("bias-instability-ekf", BIAS_INSTABILITY, "ekf", {}, RUNS, "rms/crlb", 1.2),
+    ("bias-instability-ukf", BIAS_INSTABILITY, "ukf", {}, RUNS, "rms/crlb", 1.2),
     # analytic static alignment on a navigation-grade static record
     ("static-nav-coarse", STATIC_NAV, "coarse", {}, RUNS, "rms/static", 1.2),
     # declared expected failure: coarse under rotation
