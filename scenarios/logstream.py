@@ -20,23 +20,21 @@ The values are those ``read_log`` gives on the whole text, bit for bit (a row's 
 its time minus the previous row's, across chunks as within them), except the warm-up's first row of
 an increments log, whose period is the warm-up's median interval, not the whole file's. Quoted CSV
 fields are not supported after the warm-up window.
+
+The bytes come through scenarios.logtail (stdin, a pipe or a followed file, cut into numbered lines)
+and the lines' fields are read by scenarios.logfields; this module checks them and makes the records.
 """
 
 from __future__ import annotations
 
 import bisect
-import io
 import math
 import os
-import select
-import stat
-import sys
-import time as _time
 from collections.abc import Callable, Iterator
 
 import numpy as np
-import pandas as pd
 
+from .logfields import _header_names, _lines, _no_blank, _to_float, _tokens
 from .logformat import (
     ACCEL_COLUMNS,
     COLUMNS,
@@ -55,91 +53,12 @@ from .logio import (
     _warner,
 )
 from .logparse import _read_table
+from .logtail import LineInput
 from .record import ImuRecord
 
 __all__ = ["LogError", "LogStream"]
 
-READ_BYTES = 65536  # one read of stdin (read1: whatever has arrived, up to this)
-DRAIN_BYTES = 1 << 20  # data already waiting are read on up to this before a chunk is cut
 WARMUP_MAX_ROWS = 4_000_000  # the warm-up window ends here even if its time span is short
-WAIT_FOR_FILE_S = 10.0  # a followed file that does not exist yet is waited for this long (or idle_s)
-_NA_TOKENS = np.array(
-    [b"", b"#N/A", b"#N/A N/A", b"#NA", b"-1.#IND", b"-1.#QNAN", b"-NaN", b"-nan", b"1.#IND", b"1.#QNAN",
-     b"<NA>", b"N/A", b"NA", b"NULL", b"NaN", b"None", b"n/a", b"nan", b"null"]
-)  # what pandas reads as an empty entry (read_log's parser), stripped
-_WS = np.array([9, 10, 13, 32], dtype=np.uint8)  # tab, LF, CR, space: a line of only these is blank
-
-
-def _lines(block: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(starts, ends, fields, blank) of the lines of ``block`` (which ends with LF): byte offset of
-    each line's first byte and of its LF, the number of comma-separated fields, and whether it is
-    blank (whitespace only)."""
-    a = np.frombuffer(block, dtype=np.uint8)
-    ends = np.flatnonzero(a == 10)
-    starts = np.empty_like(ends)
-    starts[0] = 0
-    starts[1:] = ends[:-1] + 1
-    fields = np.add.reduceat((a == 44).astype(np.int32), starts) + 1
-    blank = np.add.reduceat((~np.isin(a, _WS)).astype(np.int32), starts) == 0
-    return starts, ends, fields, blank
-
-
-def _no_blank(block: bytes, starts, ends, blank) -> bytes:
-    """``block`` without its blank lines and CRs (a loop over the blank lines only)."""
-    if blank.any():
-        keep, pos = [], 0
-        for i in np.flatnonzero(blank):
-            keep.append(block[pos : starts[i]])
-            pos = int(ends[i]) + 1
-        keep.append(block[pos:])
-        block = b"".join(keep)
-    return block.replace(b"\r", b"") if b"\r" in block else block
-
-
-def _tokens(block: bytes, nfields: int, cols) -> np.ndarray:
-    """The fields ``cols`` of every line of ``block`` (no blank lines, CR-free, each line
-    ``nfields`` fields, ending with LF) as a bytes array (rows, len(cols))."""
-    flat = block[:-1].replace(b"\n", b",").split(b",")
-    return np.array(flat, dtype=bytes).reshape(-1, nfields)[:, list(cols)]
-
-
-def _to_float(s: np.ndarray, underscore: bool = True) -> tuple[np.ndarray, int | None, int | None]:
-    """Bytes fields → float64 as read_log's parser reads them (shortest repr round trips bit for bit,
-    an empty field or a pandas NA spelling is NaN). Returns (values, row, column) of the first field
-    that is not a number in row-major order, or (values, None, None). ``underscore``: the text may
-    hold a '_' (Python's float accepts 1_000, pandas does not)."""
-    s = np.where(s == b"", b"nan", s)
-    underscore = underscore and bool(np.any(np.char.find(s, b"_") >= 0))
-    if not underscore:
-        try:
-            return s.astype(np.float64), None, None
-        except ValueError:
-            pass
-    stripped = np.char.strip(s)
-    s = np.where(np.isin(stripped, _NA_TOKENS), b"nan", s)
-    out = np.empty(s.shape, dtype=np.float64)
-    bad_at: tuple[int, int] | None = None
-    for j in range(s.shape[1]):  # per column; a loop over the fields only where one is not a number
-        col = s[:, j]
-        try:
-            if underscore and bool(np.any(np.char.find(col, b"_") >= 0)):
-                raise ValueError
-            out[:, j] = col.astype(np.float64)
-            continue
-        except ValueError:
-            pass
-        for i, tok in enumerate(col):
-            try:
-                if b"_" in tok:
-                    raise ValueError
-                out[i, j] = float(tok)
-            except ValueError:
-                if bad_at is None or (i, j) < bad_at:
-                    bad_at = (i, j)
-                break
-    if bad_at is None:
-        return out, None, None
-    return out, bad_at[0], bad_at[1]
 
 
 class LogStream:
@@ -184,14 +103,7 @@ class LogStream:
         self.warmup_s = float(warmup_s)
         self.idle_s = None if idle_s is None else float(idle_s)
         self.poll_s = float(poll_s)
-        self._fh = None
-        self._owns = False
-        self._tail = False  # a regular file: polled, ends after idle_s
-        self._eof = False
-        self._last_data = 0.0
-        self._ident: tuple[int, int] | None = None
-        self._buf = b""  # input not yet consumed, from the start of line self._line
-        self._line = 1
+        self._in = LineInput(source, self.name, idle_s=self.idle_s, poll_s=self.poll_s, warn=self._warn)
         self._warm: ImuRecord | None = None
         self._error: LogError | None = None
         self._n = 0  # samples handed out (warm-up included)
@@ -199,123 +111,9 @@ class LogStream:
         self._runs_l: list[int] = []
         self.period = float("nan")  # the warm-up's median sample period (s), after first()
 
-    # ---------------------------------------------------------------------------------------------
-    # input
-
-    def _open(self) -> None:
-        if self._fh is not None:
-            return
-        if self.source == "-":
-            if sys.stdin is None:
-                raise _fail(self.name, "no standard input; expected CSV lines on stdin")
-            self._fh = sys.stdin.buffer
-            self._tail = False
-        else:
-            path = self.source
-            wait = self.idle_s if self.idle_s is not None else WAIT_FOR_FILE_S
-            deadline = _time.monotonic() + wait
-            while not os.path.exists(path):
-                if _time.monotonic() >= deadline:
-                    raise _fail(path, f"file not found (waited {wait:g} s for it to appear); expected a CSV log being written, or '-' for stdin")
-                _time.sleep(self.poll_s)
-            if os.path.isdir(path):
-                raise _fail(path, "a directory, not a regular file; expected a CSV log being written, or '-' for stdin")
-            try:
-                fh = open(path, "rb", buffering=0)  # noqa: SIM115 - closed by close()
-            except OSError as e:
-                raise _fail(path, f"cannot be opened ({e.strerror or type(e).__name__}); expected a readable CSV log") from None
-            self._fh, self._owns = fh, True
-            st = os.fstat(fh.fileno())
-            self._tail = stat.S_ISREG(st.st_mode)  # a named pipe is read like stdin
-            self._ident = (st.st_dev, st.st_ino)
-        self._last_data = _time.monotonic()
-
-    def _ready(self) -> bool:
-        """More data are waiting on stdin / a pipe (False where that cannot be asked)."""
-        try:
-            return bool(select.select([self._fh], [], [], 0)[0])
-        except (OSError, ValueError, TypeError, io.UnsupportedOperation):
-            return False
-
-    def _read_stream(self) -> bytes:
-        read1 = getattr(self._fh, "read1", None)
-        return read1(READ_BYTES) if read1 is not None else self._fh.read(READ_BYTES)
-
-    def _fill(self) -> None:
-        """Append the next bytes of the input to the buffer: blocks (a file: polls) until some
-        arrive; sets the end of input (stdin's end of file; a file idle for idle_s)."""
-        if self._eof:
-            return
-        if not self._tail:
-            parts, size = [], 0
-            while True:
-                data = self._read_stream()
-                if not data:
-                    self._eof = True
-                    break
-                parts.append(data)
-                size += len(data)
-                if size >= DRAIN_BYTES or not self._ready():
-                    break
-            self._buf += b"".join(parts)
-            return
-        while True:
-            data = self._fh.read(DRAIN_BYTES)
-            if data:
-                self._last_data = _time.monotonic()
-                self._buf += data
-                return
-            self._check_same_file()
-            if self.idle_s is not None and _time.monotonic() - self._last_data >= self.idle_s:
-                self._eof = True
-                return
-            _time.sleep(self.poll_s)
-
-    def _check_same_file(self) -> None:
-        try:
-            st = os.stat(self.source)
-        except OSError:
-            return  # removed: what was written stays readable; idle_s ends it
-        pos = self._fh.tell()
-        if (st.st_dev, st.st_ino) != self._ident or st.st_size < pos:
-            raise LogError(
-                f"{self.name} line {self._line}: the file was replaced or truncated while it was followed (at byte {pos}); "
-                "expected a file that is only appended to"
-            )
-
-    def _take(self, limit: int) -> tuple[bytes, int]:
-        """Up to ``limit`` complete lines from the buffer (ending with LF) and their first line
-        number; at the end of stdin an unterminated last line counts as complete (a followed file's, at
-        idle, is dropped with a warning: its writer stopped inside it)."""
-        buf = self._buf
-        if self._eof and buf and not buf.endswith(b"\n"):
-            if self._tail:  # a followed file gone idle mid-line: its writer stopped inside a row, not after it
-                line = self._line + buf.count(b"\n")
-                self._warn(f"line {line}: an unfinished last line when the file went idle; not used")
-                buf = self._buf = buf[: buf.rfind(b"\n") + 1]
-            else:
-                buf = self._buf = buf + b"\n"
-        count = buf.count(b"\n")
-        if count == 0:
-            return b"", self._line
-        if count <= limit:
-            cut = buf.rindex(b"\n") + 1
-        else:
-            cut = int(np.flatnonzero(np.frombuffer(buf, dtype=np.uint8) == 10)[limit - 1]) + 1
-            count = limit
-        first = self._line
-        self._buf, self._line = buf[cut:], first + count
-        return buf[:cut], first
-
-    def _unread(self, block: bytes, first_line: int) -> None:
-        self._buf = block + self._buf
-        self._line = first_line
-
     def close(self) -> None:
         """Close a followed file (stdin is left open)."""
-        if self._owns and self._fh is not None:
-            self._fh.close()
-        self._fh, self._owns = None, False
+        self._in.close()
 
     def __enter__(self):
         return self
@@ -340,23 +138,23 @@ class LogStream:
             raise
 
     def _first(self) -> ImuRecord:
-        self._open()
+        self._in.open()
         window: list[bytes] = []
         # the header: the first non-blank line
         header = None
         while header is None:
-            block, _ = self._take(1)
+            block, _ = self._in.take(1)
             if not block:
-                if self._eof:
+                if self._in.eof:
                     break
-                self._fill()
-                if self._line == 1 and self._buf.startswith(b"PAR1"):
+                self._in.fill()
+                if self._in.line == 1 and self._in.buf.startswith(b"PAR1"):
                     raise _fail(self.name, "--follow reads CSV text; this is a Parquet file: expected CSV lines, or align the Parquet file without --follow")
                 continue
             window.append(block)
             if block.strip():
                 header = block
-        names = self._header_names(header) if header is not None else []
+        names = _header_names(header) if header is not None else []
         if header is not None and all(c in names for c in COLUMNS):
             self._collect(window, len(names), names.index(TIME_COLUMN))
         data = b"".join(window)
@@ -378,16 +176,6 @@ class LogStream:
         self._warm = rec
         return rec
 
-    @staticmethod
-    def _header_names(header: bytes) -> list[str]:
-        """The header's column names as read_log's parser sees them ([] if it cannot be parsed:
-        reading the window then names the problem)."""
-        try:
-            head = pd.read_csv(io.BytesIO(header), header=None, nrows=1, dtype=str, keep_default_na=False, na_filter=False)
-        except Exception:  # noqa: BLE001 - reported by the full parse of the window
-            return []
-        return [str(c).strip() for c in head.iloc[0].tolist()] if len(head) else []
-
     def _collect(self, window: list[bytes], nfields: int, jt: int) -> None:
         """Append the warm-up's lines to ``window``: up to the first row ``warmup_s`` after the first
         row, or the first line that cannot belong to a valid log (read_log then names it), or the
@@ -396,11 +184,11 @@ class LogStream:
         t0 = prev = None
         rows = 0
         while True:
-            block, first = self._take(1 << 30)
+            block, first = self._in.take(1 << 30)
             if not block:
-                if self._eof:
+                if self._in.eof:
                     return
-                self._fill()
+                self._in.fill()
                 continue
             starts, ends, fields, blank = _lines(block)
             data = ~blank
@@ -440,7 +228,7 @@ class LogStream:
                 continue
             cut = int(ends[stop]) + 1
             window.append(block[:cut])
-            self._unread(block[cut:], first + stop + 1)
+            self._in.unread(block[cut:], first + stop + 1)
             return
 
     # ---------------------------------------------------------------------------------------------
@@ -457,12 +245,12 @@ class LogStream:
         while True:
             if self._error is not None:
                 raise self._error
-            block, first = self._take(int(max_rows))
+            block, first = self._in.take(int(max_rows))
             if not block:
-                if self._eof:
+                if self._in.eof:
                     return
                 try:
-                    self._fill()
+                    self._in.fill()
                 except LogError as e:
                     self._error = e
                     raise
