@@ -16,23 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from northbench.estimators.preintegration import MAX_BIN_S, MIN_BIN_S, earth_rate_compensation, preintegrate
 from northbench.scenarios import ScenarioSpec, generate
-from .test_scenarios import prefix_product  # the scipy reference scan shared with the scenario tests
-
-OMEGA = 7.292115e-5
-DEG = math.pi / 180.0
-
-
-def omega_ie_n(lat_deg):
-    L = lat_deg * DEG
-    return OMEGA * np.array([math.cos(L), 0.0, -math.sin(L)])
-
-
-def c_nb(roll, pitch, yaw):
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return Rz @ Ry @ Rx
+from .scenario_refs import DEG, OMEGA, c_nb, omega_ie_n, prefix_product  # the references shared with the scenario tests
 
 
 def rot_angle(A, B):
