@@ -1,9 +1,9 @@
 """Physics of the scenario generator: static readings, motions (carousel, maytag, random yaw, a user
 attitude profile) against the gyro.
 
-References are built independently of the code under test (tests/scenario_refs.py): C_nb by hand from
-Euler angles (checked against scipy.spatial.transform.Rotation), normal gravity from the Somigliana
-formula typed here, attitude integration with scipy Rotations. Statistical tolerances are stated in
+References are built independently of the code under test (tests/scenario_refs.py: C_nb by hand from
+Euler angles, checked here against scipy.spatial.transform.Rotation; normal gravity from the
+Somigliana formula; attitude integration with scipy Rotations). Statistical tolerances are stated in
 standard errors.
 """
 
