@@ -3,10 +3,9 @@
 numpy allocates a fresh array for most intermediate results; the estimators make hundreds of
 temporaries of 0.1–5 MB per run. With glibc's defaults, once gtsam's allocations have fragmented the
 heap, such arrays keep landing in fresh mmaps (or in heap top that is trimmed and regrown) and are
-page-faulted in again on every use. Measured on a 10-min record: preintegration 20 → 13 ms, isam2
-0.36 → 0.28 s, lm 0.16 → 0.13 s with the thresholds below. Dask's nanny makes it worse: it starts
-workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes the mmap threshold at 128 KiB
-(scenario generation 55 ms on a worker against 23 ms in a plain process).
+page-faulted in again on every use (benchmarks/RESULTS.md has what the thresholds below save). Dask's
+nanny makes it worse: it starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes the mmap
+threshold at 128 KiB.
 
 ``tune()`` raises the mmap threshold to glibc's 64-bit maximum (32 MiB) and the trim threshold to
 64 MiB, once per process. Called by the CLI and by every campaign worker; a library user may call it.

@@ -19,9 +19,9 @@ matched mixture is reported meanwhile). ``heading_hypotheses=1`` is the plain si
 Online: at each evaluation time the filter reports what it knew then; the initial heading is the
 clone's, i.e. the fixed-point-smoothed heading at t0 with its 1σ. ``ekf-rts`` recomputes the initial
 heading by an RTS pass over the prefix up to each evaluation time. For one linearisation the two are
-the same estimator (the clone is a fixed-point smoother): measured agreement 1e-7° (spatial, second-
-order reset terms) and 1e-13° (planar), which checks both; ekf-rts against lm/isam2 then isolates
-relinearisation, not smoothing.
+the same estimator (the clone is a fixed-point smoother), to second-order reset terms on the spatial
+model (tests/test_filters.py checks both); ekf-rts against lm/isam2 then isolates relinearisation,
+not smoothing.
 """
 
 from __future__ import annotations
@@ -155,7 +155,7 @@ def rts_initial(model, store: _Store, k_end: int):
 
 
 class _FilterBase(Estimator):
-    version = "1.1"
+    version = "1.2"
     models = ("spatial", "planar")
     family = "filter"
     takes_aid = True

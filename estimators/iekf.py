@@ -123,7 +123,7 @@ class IEKFStep(EKFStep):
 
 class IEKF(_FilterBase):
     name = "iekf"
-    version = "1.0"
+    version = "1.1"
     online = True
     summary = "iterated error-state EKF (filterpy updates, Gauss–Newton relinearisation of each levelling update) on the ekf's models"
     param_constraints = {**_FilterBase.param_constraints, "iterations": P.Interval(1, 50, integer=True)}

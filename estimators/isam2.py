@@ -45,7 +45,7 @@ from .spatial_graph import LEVEL_BLOCK, R, SpatialFactors
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.5"
+    version = "1.6"
     models = ("spatial",)
     online = True
     family = "smoother"

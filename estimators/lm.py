@@ -42,7 +42,7 @@ from .spatial_graph import A, B, R, SpatialFactors
 
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.3"
+    version = "1.4"
     models = ("spatial", "planar")
     family = "smoother"
     param_constraints = {

@@ -165,8 +165,8 @@ class PlanarProblem:
         sparse direct solve (scipy splu) of the damped normal equations. → (x, cost = ½‖r‖²).
 
         Not scipy's least_squares: on sparse problems its trust-region step is solved iteratively
-        (LSMR), and the tight yaw chain of 0.1-s bins (6000 nodes) makes that take tens of seconds per
-        solve (measured 4–120 s against 0.06 s here, same minimum)."""
+        (LSMR), and the tight yaw chain of 0.1-s bins (6000 nodes) makes that orders of magnitude slower
+        than a direct solve, for the same minimum."""
         x = np.asarray(x0, dtype=float).copy()
         r = self.residuals(x, K)
         cost = 0.5 * float(r @ r)

@@ -12,8 +12,8 @@ absolute heading.
 
 The accelerometer bias must be a variable: a body-fixed bias tilts the measured vertical, while the
 gyros, as the body turns about the true vertical, say where that vertical really is. Without b_a the
-two disagree and the compromise costs heading (measured: 0.3 mg on a random-yaw record, heading RMS
-5× the bound). The levelling factor is a gtsam CustomFactor (stock AttitudeFactor has no bias).
+two disagree and the compromise costs heading (several times the bound at a tactical accelerometer's
+bias). The levelling factor is a gtsam CustomFactor (stock AttitudeFactor has no bias).
 
 Two Earth-rate compensations:
 
@@ -25,7 +25,7 @@ Two Earth-rate compensations:
   preintegral's rotation vector, Exp(Log ΔR(b) − Δt·R_iᵀ·ω_ie^n) — the paper's eq. 14 and gtsam ≤ 4.2's
   AHRSFactor — whose error grows with bin length and rotation during the bin (the paper's
   "integration limit": for a bin turning θ about the vertical the Earth-rate vector is off by ≈ θ/2).
-  Measured here: gtsam 4.3's AHRSFactor applies omegaCoriolis multiplicatively, Exp(−Δt·R_iᵀω)·ΔR,
+  gtsam 4.3's AHRSFactor applies omegaCoriolis multiplicatively, Exp(−Δt·R_iᵀω)·ΔR,
   which is exact for a stationary navigation frame, so the zeroth-order form is a CustomFactor
   (``ZerothGyro``) with analytic Jacobians.
 """

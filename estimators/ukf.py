@@ -11,9 +11,8 @@ issues #197, #175, #52): ``residual_x`` and ``state_add`` wrap the attitude bloc
 to |θ| ≤ π; planar headings to (−π, π]); ``x_mean_fn`` is the circular mean for planar headings and
 a Karcher mean on SO(3) for the rotation blocks when the sigma spread is not small; ``residual_z``
 wraps planar angle increments. The sigma-point spread is ``alpha``: at α√n·σ_ψ near π the points
-would wrap onto each other (the default 0.1 keeps a 104° heading σ's points within ±36°; measured, a
-wider spread does not help an unknown heading: α = 0.5 and 1 gave 1.8× and 27× the bound on random-yaw
-records). An unknown or wide initial heading is a Gaussian sum of ``heading_hypotheses`` UKFs, as in
+would wrap onto each other (the default 0.1 keeps a 104° heading σ's points within ±36°; a wider
+spread does not help an unknown heading, it wraps the points). An unknown or wide initial heading is a Gaussian sum of ``heading_hypotheses`` UKFs, as in
 ``ekf`` (``filter_bank.run_bank``).
 
 filterpy evaluates fx, hx and the residuals one sigma point at a time; here the same algebra is

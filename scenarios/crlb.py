@@ -161,6 +161,17 @@ def heading_bound(
     return _bound_spatial(truth, sensor, eval_times, nodes, gyro_bias_prior, accel_bias_prior)
 
 
+def _heading_bounds(info: _Info, node_time, eval_times, heading_at) -> HeadingBound:
+    """Bounds on the heading at node 0 and at the node of each evaluation time; ``heading_at(k)`` is the
+    heading's linear functional (indices, coefficients) at node k. No data (node 0): inf."""
+    ke = node_at(node_time, eval_times)
+    init, curr = np.full(ke.size, np.inf), np.full(ke.size, np.inf)
+    for i, kk in enumerate(ke):
+        if kk > 0:
+            init[i], curr[i] = info.variance(int(kk), [heading_at(0), heading_at(int(kk))])
+    return HeadingBound(np.asarray(eval_times), _inverse_or_inf(init), _inverse_or_inf(curr))
+
+
 def _bias_prior_info(sigma, enabled):
     s = np.asarray(sigma, dtype=float)
     if not enabled:
@@ -281,15 +292,7 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     # heading functionals
     j_body = heading_jacobian_body(quat_to_matrix(q_n[nodes]))
     j = np.einsum("kij,kj->ki", R[nodes], j_body)
-    ke = node_at(t[nodes], eval_times)
-    init, curr = np.empty(ke.size), np.empty(ke.size)
-    for i, kk in enumerate(ke):
-        if kk == 0:
-            init[i] = curr[i] = np.inf
-            continue
-        v = info.variance(int(kk), [(phi(0), j[0]), (phi(kk), j[kk])])
-        init[i], curr[i] = v
-    return HeadingBound(np.asarray(eval_times), _inverse_or_inf(init), _inverse_or_inf(curr))
+    return _heading_bounds(info, t[nodes], eval_times, lambda k: (phi(k), j[k]))
 
 
 def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
@@ -345,14 +348,7 @@ def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
         _bias_chain(info, bm, gb, np.array([0, 1]) if with_c else None, Dt, tag, pg)
     else:
         info.add(gb(np.array([0])), gb(np.array([0])), np.diag(pg)[None], 0)
-    ke = node_at(t[nodes], eval_times)
-    init, curr = np.empty(ke.size), np.empty(ke.size)
-    for i, kk in enumerate(ke):
-        if kk == 0:
-            init[i] = curr[i] = np.inf
-            continue
-        init[i], curr[i] = info.variance(int(kk), [(p(0)[0], np.array([1.0])), (p(kk)[0], np.array([1.0]))])
-    return HeadingBound(np.asarray(eval_times), _inverse_or_inf(init), _inverse_or_inf(curr))
+    return _heading_bounds(info, t[nodes], eval_times, lambda k: (p(k)[0], np.array([1.0])))
 
 
 def _bound_known_rotation(truth, sensor, eval_times, model, bin_s, gyro_prior):

@@ -11,7 +11,7 @@ quoting a result. Sources are named in ``GRADE_SOURCES``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
