@@ -12,9 +12,12 @@ import sys
 
 import numpy as np
 
-from northbench.scenarios.geometry import UNOBSERVABLE_ABOVE_DEG as UNOBSERVABLE_DEG
-
 from .cli import _POLE, DEFAULT_GYRO_BIAS_PRIOR_DEG_H, MAX_LATITUDE_DEG, CLIError
+
+# the command line calls a heading whose 1σ is beyond this "not observable from these data": a user's
+# threshold, below the estimators' own (scenarios.geometry.UNOBSERVABLE_ABOVE_DEG, where a σ is
+# reported as that of a uniform heading)
+UNOBSERVABLE_DEG = 30.0
 
 DEFAULT_ACCEL_BIAS_PRIOR_MG = 1.0
 

@@ -195,26 +195,13 @@ class Estimator:
 
         eval_times: times (s, record clock) at which to report; default the last sample.
         """
-        if not np.isfinite(latitude) or abs(latitude) > np.pi / 2:
-            raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg outside [-90, 90]")
-        if abs(latitude) > np.radians(90.0 - POLE_MARGIN_DEG):
-            raise UnsupportedInput(
-                f"latitude {np.degrees(latitude):.6g} deg is within {POLE_MARGIN_DEG:g} deg of a pole: the horizontal Earth rate vanishes and heading is unobservable"
-            )
         if record.n < 2:
             raise UnsupportedInput("the record has fewer than 2 samples")
+        model = check_input(self, record, latitude)
         t = record.time
         times = np.atleast_1d(np.asarray(t[-1] if eval_times is None else eval_times, dtype=float))
         if times.size == 0 or np.any(np.diff(times) < 0) or times[0] <= t[0] or times[-1] > t[-1] + 1e-9:
             raise UnsupportedInput(f"evaluation times must increase within ({t[0]:.6g}, {t[-1]:.6g}] s")
-        model = resolve_model(record, getattr(self, "model", "auto"))
-        if model not in self.models:
-            raise UnsupportedInput(f"estimator {self.name!r} supports the {'/'.join(self.models)} model(s), not {model!r}")
-        axes = record.gyro_axes
-        if model == "spatial" and not all(axes):
-            raise UnsupportedInput(f"the spatial model needs three gyro axes; this record has {_axes_str(axes)} (try model='planar')")
-        if model == "planar" and not (axes[0] and axes[2]):
-            raise UnsupportedInput(f"the planar model needs the x (horizontal) and z (yaw) gyros; this record has {_axes_str(axes)}")
         # truth firewall: an estimator sees the noise model's priors, never a realised bias or scale error
         problem = Problem(record=record, latitude=float(latitude), sensor=sensor.prior(), eval_times=times, model=model)
         est = self._align(problem)
@@ -237,6 +224,26 @@ class Estimator:
         est.info.setdefault("version", self.version)
         est.info.setdefault("params", self.get_params())
         return est
+
+
+def check_input(estimator: "Estimator", record: ImuRecord, latitude: float) -> str:
+    """What ``Estimator.align`` checks of a record (or a stream's opening window) and a latitude (rad),
+    for every estimator: one-line UnsupportedInput on failure; returns the resolved model."""
+    if not np.isfinite(latitude) or abs(latitude) > np.pi / 2:
+        raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg outside [-90, 90]")
+    if abs(latitude) > np.radians(90.0 - POLE_MARGIN_DEG):
+        raise UnsupportedInput(
+            f"latitude {np.degrees(latitude):.6g} deg is within {POLE_MARGIN_DEG:g} deg of a pole: the horizontal Earth rate vanishes and heading is unobservable"
+        )
+    model = resolve_model(record, getattr(estimator, "model", "auto"))
+    if model not in estimator.models:
+        raise UnsupportedInput(f"estimator {estimator.name!r} supports the {'/'.join(estimator.models)} model(s), not {model!r}")
+    axes = record.gyro_axes
+    if model == "spatial" and not all(axes):
+        raise UnsupportedInput(f"the spatial model needs three gyro axes; this record has {_axes_str(axes)} (try model='planar')")
+    if model == "planar" and not (axes[0] and axes[2]):
+        raise UnsupportedInput(f"the planar model needs the x (horizontal) and z (yaw) gyros; this record has {_axes_str(axes)}")
+    return model
 
 
 def _axes_str(axes) -> str:

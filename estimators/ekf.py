@@ -3,8 +3,9 @@ and ``ekf-rts``: the same forward pass followed by filterpy's RTS smoother over 
 means, covariances and Jacobians (a smoother that linearises once).
 
 Both use the smoothers' measurement model and sensor noise (``filter_spatial``, ``filter_planar``). Spatial: a
-multiplicative filter on SO(3), error state [φ, δb_g, δb_a, φ_0] (left/navigation-frame attitude
-error, gyro and accelerometer bias, a stochastic clone of the initial attitude error); per bin the
+multiplicative filter on SO(3), error state [φ, δb_g, δb_a, (δc,) φ_0] (left/navigation-frame attitude
+error, gyro and accelerometer bias, the turn-on gyro bias where the bias model has it, a stochastic clone
+of the initial attitude error); per bin the
 levelling update of the smoothers' levelling factor, then the gyro preintegral (F, Q per bin). Planar:
 [ψ, b_x, b_z, ψ_0]. After each update the error is injected into the nominal and reset to zero (with
 the left-Jacobian covariance reset); P is updated in Joseph form (filterpy), symmetrised, and repaired

@@ -14,6 +14,7 @@ import numpy as np
 from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.earth import OMEGA_IE
 from northbench.scenarios.geometry import wrap_angle
+from northbench.scenarios.measurement import planar_earth_rate
 
 from .filter_spatial import MIN_ANGLE_NOISE, MIN_GYRO_BIAS_SIGMA
 from .preintegration import Bins, preintegrate
@@ -83,11 +84,10 @@ class PlanarModel:
         bm = self.bias_model
         scale2 = np.array([self.sbx, self.sbz]) ** 2
         P[[1, 2], [1, 2]] = bm.initial_variance() / scale2
-        if self.with_c:  # c and b = c + d share the turn-on variance
+        if self.with_c:  # c and b = c + d share the turn-on variance (where d decays towards c; see filter_spatial)
             C = bm.turn_on_sigma**2 / scale2
             P[[3, 4], [3, 4]] = C
-            P[[1, 2], [3, 4]] = C
-            P[[3, 4], [1, 2]] = C
+            P[[1, 2], [3, 4]] = P[[3, 4], [1, 2]] = C * (bm.gm_sigma > 0)
         return nom, P
 
     def _f(self, x, k):
@@ -99,14 +99,9 @@ class PlanarModel:
         return x
 
     def _h(self, x, k):
-        b = self.bins
-        psi, bx = x[..., 0], x[..., 1] * self.sbx
-        c, s = np.cos(psi), np.sin(psi)
-        if self.compensation == "exact":
-            pred = self.Om_h * (c * b.C[k - self.k0] - s * b.S[k - self.k0])
-        else:
-            pred = self.Om_h * c * b.dt[k - self.k0]
-        return (pred + bx * b.dt[k - self.k0])[..., None]
+        b, i = self.bins, k - self.k0
+        pred = planar_earth_rate(x[..., 0], b.C[i], b.S[i], b.dt[i], self.Om_h, self.compensation)[0]
+        return (pred + x[..., 1] * self.sbx * b.dt[i])[..., None]
 
     def propagate(self, nom: PlanarNominal, k: int):
         nom.x = self._f(nom.x, k)
@@ -125,11 +120,8 @@ class PlanarModel:
     def measurement(self, nom: PlanarNominal, k: int):
         b = self.bins
         x = nom.x
-        c, s = np.cos(x[0]), np.sin(x[0])
-        if self.compensation == "exact":
-            dp = self.Om_h * (-s * b.C[k - self.k0] - c * b.S[k - self.k0])
-        else:
-            dp = -self.Om_h * s * b.dt[k - self.k0]
+        i = k - self.k0
+        dp = planar_earth_rate(x[0], b.C[i], b.S[i], b.dt[i], self.Om_h, self.compensation)[1]
         H = np.zeros((1, self.n))
         H[0, 0], H[0, 1] = dp, b.dt[k - self.k0] * self.sbx
         return np.array([b.Z[k - self.k0]]), self._h(x, k), H, np.array([[self.Rm[k - self.k0]]])

@@ -149,11 +149,12 @@ class SpatialModel:
         bm = self.bias_model
         P[self.BG, self.BG] = np.diag(bm.initial_variance() / self.sbg**2)
         P[self.BA, self.BA] = np.eye(3)
-        if self.with_c:  # c and b_g = c + d share the turn-on variance
+        if self.with_c:  # c and b_g = c + d share the turn-on variance (on axes where d decays towards c;
+            # elsewhere c enters nothing and is left uncorrelated, which keeps P definite)
+            gm = bm.gm_sigma > 0
             C = np.diag(bm.turn_on_sigma**2 / self.sbg**2)
             P[9:12, 9:12] = C
-            P[self.BG, 9:12] = C
-            P[9:12, self.BG] = C
+            P[self.BG, 9:12] = P[9:12, self.BG] = C * gm[:, None]
         return nom, P
 
     # -- propagation over bin k (updates the nominal in place); F, Q in scaled units

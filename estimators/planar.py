@@ -21,6 +21,7 @@ from scipy.sparse.linalg import splu
 from northbench.scenarios.earth import OMEGA_IE
 
 from northbench.scenarios.bias_model import BiasModel
+from northbench.scenarios.measurement import check_compensation, planar_earth_rate
 
 from .base import Estimate, EstimateBuilder, Problem, UnsupportedInput
 from .preintegration import preintegrate
@@ -28,8 +29,7 @@ from .preintegration import preintegrate
 
 class PlanarProblem:
     def __init__(self, problem: Problem, compensation: str, bin_s: float):
-        if compensation not in ("exact", "zeroth"):
-            raise ValueError(f"compensation must be 'exact' or 'zeroth', got {compensation!r}")
+        check_compensation(compensation)
         self.problem = problem
         self.compensation = compensation
         rec, lat, s = problem.record, problem.latitude, problem.sensor
@@ -49,11 +49,7 @@ class PlanarProblem:
         psi, bx, bz = x[: K + 1], x[K + 1], x[K + 2]
         dt = b.dt[:K]
         ry = (psi[1:] - psi[:-1] - (b.dpsi[:K] + self.Om_v * dt - bz * dt)) / (self.Nz * np.sqrt(dt))
-        c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
-        if self.compensation == "exact":
-            pred = self.Om_h * (c * b.C[:K] - s * b.S[:K]) + bx * dt
-        else:
-            pred = self.Om_h * c * dt + bx * dt
+        pred = planar_earth_rate(psi[:-1], b.C[:K], b.S[:K], dt, self.Om_h, self.compensation)[0] + bx * dt
         rh = (b.Z[:K] - pred) / (self.Nx * np.sqrt(dt))
         return np.concatenate([ry, rh, [bx / self.sbx, bz / self.sbz]])
 
@@ -65,11 +61,7 @@ class PlanarProblem:
         dt = b.dt[:K]
         wy = 1.0 / (self.Nz * np.sqrt(dt))
         wh = 1.0 / (self.Nx * np.sqrt(dt))
-        c, s = np.cos(psi[:-1]), np.sin(psi[:-1])
-        if self.compensation == "exact":
-            dpred = self.Om_h * (-s * b.C[:K] - c * b.S[:K])
-        else:
-            dpred = -self.Om_h * s * dt
+        dpred = planar_earth_rate(psi[:-1], b.C[:K], b.S[:K], dt, self.Om_h, self.compensation)[1]
         return wy, wh, dpred, dt
 
     def jacobian(self, x, K):

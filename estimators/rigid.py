@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 from northbench.scenarios.geometry import right_jacobian, skew, so3_exp, so3_log
-from northbench.scenarios.measurement import earth_turn
+from northbench.scenarios.measurement import earth_turn, zeroth_order_earth_rotation
 
 from .spatial_graph import SpatialFactors
 
@@ -53,7 +53,7 @@ class RigidProblem:
         self.zeroth = F.compensation == "zeroth"
         self.dR, self.J = b.dR[:n], b.J[:n]
         self.b_hat = b.bias_hat
-        self.omega_dt = b.dt[:n, None] * F.omega  # zeroth: Earth rate over each bin, navigation frame
+        self.dt, self.omega = b.dt[:n], F.omega
         self.P = np.swapaxes(earth_turn(F.omega, b.node_time[:n] - b.node_time[0]), 1, 2)  # navigation frame's turn since t0
         self.h_bias = 1e-7 / max(float(b.node_time[n] - b.node_time[0]), 1e-3)  # finite-difference steps
         w = 1.0 / L.sigma[:n]
@@ -96,7 +96,7 @@ class RigidProblem:
         Rs = self.P @ R0s @ prefix_products(so3_exp(theta.reshape(-1, 3)).reshape(m, n, 3, 3))[:, :n]
         active = np.arange(m)
         for _ in range(max_sweeps):
-            phi = theta[active] - np.einsum("mkji,kj->mki", Rs[active], self.omega_dt)
+            phi = theta[active] - zeroth_order_earth_rotation(Rs[active], self.dt, self.omega)
             new = R0s[active] @ prefix_products(so3_exp(phi.reshape(-1, 3)).reshape(-1, n, 3, 3))[:, :n]
             done = np.max(np.abs(new - Rs[active]), axis=(1, 2, 3)) < tol
             Rs[active] = new

@@ -59,7 +59,8 @@ from .preintegration import Bins
 
 MIN_BIAS_SIGMA = 1e-12  # rad/s: a "known" gyro bias (σ 0) is taken as this
 MIN_ACCEL_BIAS_SIGMA = 1e-9  # m/s²
-MIN_STEP_SIGMA = 1e-12  # rad/s: the 1σ of a bias step on an axis that does not vary
+MIN_STEP_SIGMA = 1e-15  # rad/s: floor of a varying axis's bias-step 1σ (a step of 0 s)
+TIE_RATIO = 1e-3  # step 1σ of a bias axis that does not vary, per its turn-on σ (see bias_steps)
 FREE_SIGMA = 1.0  # rad/s: the prior of a turn-on state that no decay reaches (it enters no other factor)
 
 
@@ -181,7 +182,7 @@ class Levelling:
         keys = [R(k) for k in range(k0, k1)]
         per_bin = len(bias_keys) > 1
         ks = slice(k0, k1)
-        u, z, PM, PG, P, g = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks], m.P[ks], m.g[ks]
+        u, z, PM, PG = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks]
         PMs, PGneg = PM.reshape(2 * n, 3), -PG
         rows = np.arange(n)
 
@@ -190,10 +191,7 @@ class Levelling:
             p = np.einsum("kji,kj->ki", Rs, u)  # R_kᵀ·up_k
             ba = values.atVector(A)
             bg = np.array([values.atVector(key) for key in bias_keys])
-            if per_bin:
-                e = g[:, None] * np.einsum("kij,kj->ki", P, p) + PM @ ba - np.einsum("kij,kj->ki", PG, bg - m.b_hat) - z
-            else:
-                e = m.predict(p, ba, bg[0], ks) - z
+            e = m.predict(p, ba, bg if per_bin else bg[0], ks) - z
             if H is not None:
                 Hall = np.zeros((n, n, 2, 3))
                 Hall[rows, rows] = m.attitude_jacobian(p, ks)  # bin i's rows 2i, 2i+1 of key i
@@ -260,7 +258,12 @@ class SpatialFactors:
             return []
         dt = self.bins.dt[k0:k1]
         phi, one_minus, q = self.bias_model.transition(dt)
-        sig = np.maximum(np.sqrt(q), MIN_STEP_SIGMA)
+        # an axis that does not vary (beside ones that do) is tied node to node with a step 1σ of
+        # TIE_RATIO × its turn-on σ: stiff enough that it does not wander (the bound, which holds it
+        # exactly, does not move at this tie), not so stiff that Levenberg–Marquardt's damping
+        # λ·diag(H) freezes the common mode of the tied biases
+        tie = TIE_RATIO * self.bias_sigma
+        sig = np.where(self.bias_model.axis_varying, np.maximum(np.sqrt(q), MIN_STEP_SIGMA), tie)
         out = []
         for i, k in enumerate(range(k0, k1)):
             noise = gtsam.noiseModel.Diagonal.Sigmas(sig[i])

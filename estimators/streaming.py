@@ -26,7 +26,7 @@ import numpy as np
 
 from northbench.scenarios.record import ImuRecord
 
-from .base import POLE_MARGIN_DEG, Estimator, UnsupportedInput, resolve_model
+from .base import Estimator, UnsupportedInput, check_input
 from .preintegration import Bins
 
 
@@ -238,28 +238,11 @@ def streamable(estimator: Estimator) -> str | None:
     return f"{estimator.name!r} is {kind}; stream with an online estimator (isam2, ekf, ukf or iekf), or run align on the finished file"
 
 
-def check_stream(estimator: Estimator, first: ImuRecord, latitude: float) -> str:
-    """The checks ``Estimator.align`` makes, on the opening window of a stream; returns the resolved model."""
-    if not np.isfinite(latitude) or abs(latitude) > np.pi / 2:
-        raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg outside [-90, 90]")
-    if abs(latitude) > np.radians(90.0 - POLE_MARGIN_DEG):
-        raise UnsupportedInput(f"latitude {np.degrees(latitude):.6g} deg is within {POLE_MARGIN_DEG:g} deg of a pole: the horizontal Earth rate vanishes and heading is unobservable")
-    model = resolve_model(first, getattr(estimator, "model", "auto"))
-    if model not in estimator.models:
-        raise UnsupportedInput(f"estimator {estimator.name!r} supports the {'/'.join(estimator.models)} model(s), not {model!r}")
-    gx, gy, gz = first.gyro_axes
-    if model == "spatial" and not (gx and gy and gz):
-        raise UnsupportedInput("the spatial model needs three gyro axes (try model='planar')")
-    if model == "planar" and not (gx and gz):
-        raise UnsupportedInput("the planar model needs the x (horizontal) and z (yaw) gyros")
-    return model
-
-
 def make_follower(estimator: Estimator, latitude: float, sensor, first: ImuRecord) -> Follower:
     """A follower of ``estimator`` on a stream opening with ``first``; the noise model is ``sensor``'s
     prior (the truth firewall of ``align``). Raises UnsupportedInput (one line) when it cannot be streamed."""
     why = streamable(estimator)
     if why:
         raise UnsupportedInput(why)
-    check_stream(estimator, first, latitude)
+    check_input(estimator, first, latitude)
     return _follower_class(estimator)(float(latitude), sensor.prior(), first)

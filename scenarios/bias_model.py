@@ -62,6 +62,11 @@ class BiasModel:
         return self.kind != "constant"
 
     @property
+    def axis_varying(self) -> np.ndarray:
+        """(3,) bool: the axes whose bias changes over a record (the others hold b_k = b_0 exactly)."""
+        return (self.gm_sigma > 0) | (self.rrw > 0)
+
+    @property
     def has_turn_on_state(self) -> bool:
         """True when c is a state of its own (some axis decays towards it: Gauss–Markov)."""
         return self.kind == "gauss-markov"

@@ -54,7 +54,7 @@ WEAK_ANGLE_INFO = 1e-8  # σ = 10⁴ rad
 WEAK_GYRO_BIAS_INFO = 1e-2  # σ = 10 rad/s
 WEAK_ACCEL_BIAS_INFO = 1e-6  # σ = 1000 m/s²
 KNOWN_INFO_SIGMA = 1e-12  # a prior σ of 0 ("known") is taken as this
-MIN_STEP_VARIANCE = 1e-24  # (rad/s)²: a bias step of variance 0 (an axis that does not vary) is taken as this
+MIN_STEP_VARIANCE = 1e-30  # (rad/s)²: floor of a varying axis's bias step variance (a step of 0 s)
 
 
 @dataclass
@@ -187,7 +187,8 @@ def _bias_chain(info, bm: BiasModel, gb, c_idx, Dt, tag, prior_info):
     K, d = Dt.size, bm.turn_on_sigma.size
     k = np.arange(K)
     phi, one_minus, q = bm.transition(Dt)
-    Qi = 1.0 / np.maximum(q, MIN_STEP_VARIANCE)
+    # an axis that does not vary holds one index for all nodes (gb): no transition, not a stiff tie
+    Qi = np.where(bm.axis_varying, 1.0 / np.maximum(q, MIN_STEP_VARIANCE), 0.0)
     diag = lambda x: np.einsum("ki,ij->kij", x, np.eye(d))
     info.add(gb(k + 1), gb(k + 1), diag(Qi), tag)
     info.add(gb(k), gb(k), diag(phi**2 * Qi), tag)
@@ -230,9 +231,9 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     def phi(k):
         return g0 + nb * np.asarray(k)[..., None] + np.arange(3)
 
-    def gb(k):
+    def gb(k):  # an axis that does not vary keeps node 0's bias at every node
         if walk:
-            return g0 + nb * np.asarray(k)[..., None] + 3 + np.arange(3)
+            return np.where(bm.axis_varying, g0 + nb * np.asarray(k)[..., None] + 3 + np.arange(3), g0 + 3 + np.arange(3))
         return np.broadcast_to(np.arange(3, 6), np.shape(k) + (3,))
 
     size = g0 + nb * (K + 1)
@@ -319,9 +320,9 @@ def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
     one = lambda x: np.asarray(x, dtype=float).reshape(-1, 1, 1)
     p = lambda kk: (g0 + nb * np.asarray(kk)).reshape(-1, 1)
 
-    def gb(kk):  # (m, 2): [b_x, b_z] at nodes kk
+    def gb(kk):  # (m, 2): [b_x, b_z] at nodes kk; an axis that does not vary keeps node 0's
         if walk:
-            return g0 + nb * np.asarray(kk)[..., None] + np.array([1, 2])
+            return np.where(bm.axis_varying, g0 + nb * np.asarray(kk)[..., None] + np.array([1, 2]), g0 + np.array([1, 2]))
         return np.broadcast_to(np.array([0, 1]), np.shape(kk) + (2,))
 
     weak = np.full(size, WEAK_ANGLE_INFO)
@@ -352,7 +353,9 @@ def _bound_planar(truth, sensor, eval_times, nodes, gyro_prior):
 
 
 def _bound_known_rotation(truth, sensor, eval_times, model, bin_s, gyro_prior):
-    """Turntable case: relative rotation exact, tilt exact; unknowns: heading offset A and gyro bias."""
+    """Turntable case: relative rotation exact, tilt exact; unknowns: heading offset A and a constant gyro
+    bias with its turn-on prior (the closed forms of the design document). A bias instability or random
+    walk of the sensor model is not in this bound: it is the bound of what a static estimator assumes."""
     t, lat = truth.time, truth.latitude
     dt = np.diff(t, prepend=t[0] - (t[1] - t[0]))
     w = earth_rate_ned(lat)

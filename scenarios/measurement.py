@@ -65,6 +65,16 @@ def exact_earth_rotation(R: np.ndarray, M: np.ndarray, omega_n: np.ndarray) -> n
     return np.einsum("...ij,...j->...i", M, np.einsum("...ji,j->...i", R, omega_n))
 
 
+def planar_earth_rate(psi, C, S, dt, omega_h: float, compensation: str):
+    """The planar model's horizontal-gyro prediction (the paper's §V) over bins starting at heading ψ:
+    ∫Ω_h·cos ψ(τ)dτ, exact Ω_h·(cos ψ·C − sin ψ·S) (C = ∫cos Δψ, S = ∫sin Δψ over the bin) or zeroth
+    order Ω_h·cos ψ·Δt (eq. 14), and its derivative in ψ. Arrays broadcast; rad, s, rad/s."""
+    c, s = np.cos(psi), np.sin(psi)
+    if compensation == "exact":
+        return omega_h * (c * C - s * S), omega_h * (-s * C - c * S)
+    return omega_h * c * dt, -omega_h * s * dt
+
+
 @dataclass
 class Levelling:
     """The levelling measurement of K bins (see the module docstring); arrays per bin."""
@@ -96,9 +106,11 @@ class Levelling:
         )
 
     def predict(self, Rt_u: np.ndarray, accel_bias, gyro_bias, k=slice(None)) -> np.ndarray:
-        """Predicted P·f of bins k, (K, 2), for R_kᵀ·u_k (K, 3) and the biases (3,) (rad/s, m/s²)."""
+        """Predicted P·f of bins k, (K, 2), for R_kᵀ·u_k (K, 3), the accelerometer bias (3,) (m/s²) and the
+        gyro bias (3,), or one per bin (K, 3) (rad/s)."""
         db = np.asarray(gyro_bias, dtype=float) - self.b_hat
-        return self.g[k][:, None] * np.einsum("kij,kj->ki", self.P[k], Rt_u) + self.PM[k] @ accel_bias - self.PG[k] @ db
+        G = np.einsum("kij,kj->ki", self.PG[k], db) if db.ndim == 2 else self.PG[k] @ db
+        return self.g[k][:, None] * np.einsum("kij,kj->ki", self.P[k], Rt_u) + self.PM[k] @ accel_bias - G
 
     def attitude_jacobian(self, Rt_u: np.ndarray, k=slice(None)) -> np.ndarray:
         """∂(predicted)/∂θ of a right (body) perturbation R → R·Exp(θ): g·P·[Rᵀu]×, (K, 2, 3)."""

@@ -25,6 +25,8 @@ DEG_H = np.pi / 180.0 / 3600.0
 
 def _triad(kind):
     base = dict(bias_sigma=(1.0 * DEG_H, 0.8 * DEG_H, 1.2 * DEG_H), noise_density=1e-6)
+    if kind == "mixed":  # one axis constant beside varying ones
+        return TriadErrors(**base, instability=(0.3 * DEG_H, 0.0, 0.2 * DEG_H), correlation_time=300.0, random_walk=(0.0, 0.0, 5e-9))
     if kind == "gauss-markov":
         return TriadErrors(**base, instability=(0.3 * DEG_H, 0.5 * DEG_H, 0.2 * DEG_H), correlation_time=(300.0, 120.0, 900.0))
     if kind == "random-walk":
@@ -48,7 +50,7 @@ def _prior_covariance(triad, t):
     return out
 
 
-@pytest.mark.parametrize("kind", ["gauss-markov", "random-walk"])
+@pytest.mark.parametrize("kind", ["gauss-markov", "random-walk", "mixed"])
 def test_the_bounds_bias_chain_is_the_information_of_the_bias_processes(kind):
     """crlb's per-node bias information (transition + priors) inverts to the processes' own covariance."""
     triad = _triad(kind)
@@ -58,8 +60,8 @@ def test_the_bounds_bias_chain_is_the_information_of_the_bias_processes(kind):
     with_c = bm.has_turn_on_state
     g0 = 3 if with_c else 0
 
-    def gb(k):
-        return g0 + 3 * np.asarray(k)[..., None] + np.arange(3)
+    def gb(k):  # as crlb lays them out: an axis that does not vary keeps node 0's bias
+        return np.where(bm.axis_varying, g0 + 3 * np.asarray(k)[..., None] + np.arange(3), g0 + np.arange(3))
 
     size = g0 + 3 * (K + 1)
     info = crlb._Info(lambda k_end: size, np.zeros(size))
@@ -68,6 +70,11 @@ def test_the_bounds_bias_chain_is_the_information_of_the_bias_processes(kind):
     H = np.zeros((size, size))
     np.add.at(H, (rows, cols), vals)
     for i, S in enumerate(_prior_covariance(triad, t)):
+        if kind == "mixed" and i == 2:
+            continue  # Gauss–Markov and random walk on one axis: the model's stated approximation
+        if not bm.axis_varying[i]:  # one bias for every node, its turn-on prior alone
+            assert H[gb(0)[i], gb(0)[i]] == pytest.approx(1.0 / triad.bias_sigma[i] ** 2)
+            continue
         idx = ([i] if with_c else []) + list(gb(np.arange(K + 1))[:, i])
         Hi = H[np.ix_(idx, idx)]
         if not with_c:  # no turn-on state: the processes' covariance of b_0..b_K alone
@@ -178,3 +185,17 @@ def test_a_varying_bias_gives_a_larger_bound_than_a_constant_one(gm_case):
     const = dataclasses.replace(tr.sensor, gyro=dataclasses.replace(tr.sensor.gyro, instability=(0.0, 0.0, 0.0)))
     b_c = crlb.heading_bound(tr, sensor=const).initial[-1]
     assert b_gm > b_c
+
+
+def test_an_axis_that_does_not_vary_beside_ones_that_do_is_solved_as_constant():
+    """Instability on x and z only: the smoothers' tied y bias must not freeze LM (its σ then lands on
+    the bound, as the filter's does), and the bound holds y constant exactly."""
+    from northbench.estimators import registry
+
+    spec = ScenarioSpec.from_mapping(dict(motion="random-yaw", grade="tactical", duration_s=120.0, gyro_instability_deg_h=[0.3, 0.0, 0.3], gyro_correlation_time_s=300.0), where="t")
+    rec, tr = generate(spec, 3)
+    t = rec.time[-1]
+    bound = crlb.heading_bound(tr, eval_times=[t]).initial[-1]
+    for name in ("lm", "isam2", "ekf"):
+        e = registry.make(name).align(rec, tr.latitude, tr.sensor.prior(), [t])
+        assert 0.95 < e.initial_heading_sigma[-1] / bound < 1.1, (name, np.degrees(e.initial_heading_sigma[-1]), np.degrees(bound))
