@@ -13,6 +13,7 @@ graph up to node k_e.
 from __future__ import annotations
 
 import numpy as np
+
 from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, wrap_angle
 from northbench.scenarios.measurement import COMPENSATIONS
 

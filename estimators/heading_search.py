@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import gtsam
 import numpy as np
+
 from northbench.scenarios.earth import heading_from_matrix, heading_jacobian_body
 from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, UNOBSERVABLE_ABOVE_DEG, node_at, wrap_angle
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+
 from northbench.scenarios.geometry import node_at, wrap_angle
 
 from . import params as P

@@ -22,17 +22,12 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+
 from northbench.scenarios.geometry import node_at
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .heading_search import (
-    CoarseSearch,
-    global_start,
-    honest_sigma,
-    lm_params,
-    spatial_noise,
-)
+from .heading_search import CoarseSearch, global_start, honest_sigma, lm_params, spatial_noise
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
 from .preintegration import preintegrate

@@ -34,25 +34,12 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+
 from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.earth import earth_rate_ned, level_from_specific_force
-from northbench.scenarios.geometry import (
-    exp1,
-    quat_from_euler_zyx,
-    quat_to_matrix,
-    right_jacobian,
-    right_jacobian_inv,
-    skew,
-    so3_exp,
-    so3_log,
-)
+from northbench.scenarios.geometry import exp1, quat_from_euler_zyx, quat_to_matrix, right_jacobian, right_jacobian_inv, skew, so3_exp, so3_log
 from northbench.scenarios.measurement import Levelling as LevellingModel
-from northbench.scenarios.measurement import (
-    bin_up_reference,
-    check_compensation,
-    earth_turn,
-    zeroth_order_earth_rotation,
-)
+from northbench.scenarios.measurement import bin_up_reference, check_compensation, earth_turn, zeroth_order_earth_rotation
 from northbench.scenarios.sensors import SensorModel
 
 from .preintegration import Bins

@@ -33,16 +33,7 @@ from scipy.sparse.linalg import splu
 
 from .bias_model import BiasModel
 from .earth import OMEGA_IE, earth_rate_ned, heading_jacobian_body, normal_gravity
-from .geometry import (
-    UNIFORM_HEADING_SIGMA,
-    node_at,
-    node_indices,
-    quat_from_euler_zyx,
-    quat_from_rotvec,
-    quat_mul,
-    quat_to_matrix,
-    skew,
-)
+from .geometry import UNIFORM_HEADING_SIGMA, node_at, node_indices, quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_to_matrix, skew
 from .measurement import up_reference
 from .record import Truth
 from .sensors import SensorModel
