@@ -1,4 +1,4 @@
-"""The global start of the smoothers (estimators.rigid, estimators.lm.CoarseSearch, shared by lm and isam2).
+"""The global start of the smoothers (estimators.rigid, estimators.heading_search.CoarseSearch, shared by lm and isam2).
 
 At low noise a full-graph Levenberg–Marquardt cannot find heading from an arbitrary start: the gyro factors'
 Hessian (~1e11) dwarfs heading's (~1) and gtsam's default λ·I damping (λ ≤ 1e5) cannot shorten a step, so
