@@ -27,8 +27,10 @@ PER_BIN_S = 5e-3  # one factor (smoothers) or one filter step, its linearisation
 SAFETY_FACTOR = 30.0  # a loaded shared machine, a slow plug-in and Python-level loops stay inside it
 
 
-class DeadlineExceeded(RuntimeError):
-    """An estimator run took longer than its deadline; the message is one line."""
+class DeadlineExceeded(Exception):
+    """An estimator run took longer than its deadline; the message is one line. Not a RuntimeError: the
+    estimators catch gtsam's and scipy's RuntimeErrors (a singular marginal, a failed factorisation), and
+    a deadline that fires inside one of those calls must still stop the run."""
 
 
 def expected_seconds(n_samples: int, duration_s: float, bin_s: float | None = None) -> float:
