@@ -11,7 +11,6 @@ from __future__ import annotations
 import io
 
 import numpy as np
-import pandas as pd
 
 _NA_TOKENS = np.array(
     [b"", b"#N/A", b"#N/A N/A", b"#NA", b"-1.#IND", b"-1.#QNAN", b"-NaN", b"-nan", b"1.#IND", b"1.#QNAN",
@@ -95,6 +94,8 @@ def _to_float(s: np.ndarray, underscore: bool = True) -> tuple[np.ndarray, int |
 def _header_names(header: bytes) -> list[str]:
     """The header's column names as read_log's parser sees them ([] if it cannot be parsed:
     reading the window then names the problem)."""
+    import pandas as pd
+
     try:
         head = pd.read_csv(io.BytesIO(header), header=None, nrows=1, dtype=str, keep_default_na=False, na_filter=False)
     except Exception:  # noqa: BLE001 - reported by the full parse of the window

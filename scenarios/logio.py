@@ -37,7 +37,6 @@ from .logformat import (
     log_format,
 )
 from .logparse import _exc, _prescan, _read_table, _to_float
-from .logwrite import write_log
 from .record import ImuRecord
 from .units import DEG, G0
 
@@ -56,6 +55,17 @@ __all__ = [
     "FRAMES",
     "log_format",
 ]
+
+
+
+def __getattr__(name: str):
+    # the writer imports pandas: only when asked for, so that reading a plain CSV does not
+    if name == "write_log":
+        from .logwrite import write_log
+
+        return write_log
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 _GYRO_UNITS = {"rad/s": 1.0, "deg/s": DEG}
 

@@ -1,5 +1,9 @@
 """Parsing an IMU log file (scenarios.logformat) into its named columns; any parser failure is a LogError.
 
+A CSV of bare names and plain numbers (the common case) is read with numpy by scenarios.logfields,
+bit for bit as pandas reads it, and pandas is not imported; anything else (quotes, a BOM, ragged rows,
+text in a number's place, Parquet) is read by pandas or pyarrow, which judge and name what is wrong.
+
 Also the cheap look at a large file's first rows and last row (``_prescan``), so that a wrong time unit
 or days of data are refused before the whole file is parsed.
 """
@@ -13,15 +17,21 @@ import warnings
 from collections.abc import Callable
 
 import numpy as np
-import pandas as pd
 
 from .atomic import _one_line
+from .logfields import _lines, _no_blank, _to_float as _fields_to_float, _tokens
 from .logformat import COLUMNS, TIME_COLUMN, LogError, _fail
 
-_PANDAS_MAJOR_MINOR = tuple(int(p) for p in pd.__version__.split(".")[:2] if p.isdigit())
-# pandas ≥ 3.1 parses every float with a correctly rounded converter and deprecates float_precision;
-# before that, "round_trip" is needed for a bit-exact CSV round trip.
-_CSV_FLOAT_KW = {} if _PANDAS_MAJOR_MINOR >= (3, 1) else {"float_precision": "round_trip"}
+PLAIN_MAX_BYTES = 1 << 30  # a larger CSV is parsed by pandas (numpy's path holds the whole text)
+
+
+def _csv_float_kw() -> dict:
+    """pandas ≥ 3.1 parses every float with a correctly rounded converter and deprecates float_precision;
+    before that, "round_trip" is needed for a bit-exact CSV round trip."""
+    import pandas as pd
+
+    major_minor = tuple(int(p) for p in pd.__version__.split(".")[:2] if p.isdigit())
+    return {} if major_minor >= (3, 1) else {"float_precision": "round_trip"}
 
 
 def _exc(e: BaseException) -> str:
@@ -29,14 +39,62 @@ def _exc(e: BaseException) -> str:
     return f"{type(e).__name__}: {text[:200] + '…' if len(text) > 200 else text}"
 
 
-def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], Callable[[str], pd.Series], int]:
-    """Parse the file; return (header names, column getter, number of rows). Any parser failure is
-    a LogError. ``data``: the CSV text itself (the warm-up window of scenarios.logstream), parsed
-    exactly as a file holding it would be; ``path`` then only names it in messages."""
+def _plain_csv(path, data: bytes | None) -> tuple[list[str], np.ndarray] | None:
+    """(names, values (rows, columns)) of a CSV with a header of distinct bare names, at least one of them
+    a log column, and rows of plain numbers or empty fields, read as pandas reads them; None for
+    anything else, which the pandas path then parses and judges."""
+    try:
+        if data is None:
+            if os.path.getsize(path) > PLAIN_MAX_BYTES:
+                return None
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        else:
+            raw = bytes(data)
+    except (OSError, TypeError, ValueError):
+        return None
+    if b'"' in raw or raw.startswith(b"\xef\xbb\xbf"):
+        return None
+    nl = raw.find(b"\n")
+    if nl < 0:
+        return None
+    try:
+        names = [c.strip() for c in raw[:nl].rstrip(b"\r").decode("utf-8").split(",")]
+    except UnicodeDecodeError:
+        return None
+    if not all(names) or len(set(names)) != len(names) or not any(c in COLUMNS for c in names):
+        return None
+    body = raw[nl + 1 :] if raw.endswith(b"\n") else raw[nl + 1 :] + b"\n"
+    if len(body) < 2:
+        return None
+    starts, ends, fields, blank = _lines(body)
+    if blank.all() or np.any(fields[~blank] != len(names)):
+        return None
+    block = _no_blank(body, starts, ends, blank)
+    try:
+        values, bad_row, _ = _fields_to_float(_tokens(block, len(names), range(len(names))), b"_" in block)
+    except (ValueError, UnicodeError):
+        return None
+    return None if bad_row is not None else (names, values)
+
+
+def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], Callable, int]:
+    """Parse the file; return (header names, column getter, number of rows); the getter returns a
+    float array (numpy's path) or a pandas Series. Any parser failure is a LogError. ``data``: the CSV
+    text itself (the warm-up window of scenarios.logstream), parsed exactly as a file holding it would
+    be; ``path`` then only names it in messages."""
     what = "CSV" if fmt == "csv" else "Parquet"
 
     def src():
         return path if data is None else io.BytesIO(data)
+
+    if fmt == "csv":
+        plain = _plain_csv(path, data)
+        if plain is not None:
+            names, values = plain
+            index = {s: i for i, s in enumerate(names)}
+            return names, lambda name: values[:, index[name]], values.shape[0]
+    import pandas as pd
 
     try:
         if fmt == "csv":
@@ -52,7 +110,7 @@ def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], C
             with warnings.catch_warnings():
                 # rows with more fields than the header: refuse rather than drop data or shift columns
                 warnings.simplefilter("error", pd.errors.ParserWarning)
-                df = pd.read_csv(src(), header=0, index_col=False, low_memory=False, **_CSV_FLOAT_KW)
+                df = pd.read_csv(src(), header=0, index_col=False, low_memory=False, **_csv_float_kw())
             index = {s: i for i, s in enumerate(names)}
             if len(df.columns) != len(names):  # pragma: no cover - defensive
                 raise _fail(path, f"header has {len(names)} fields but {len(df.columns)} columns were parsed; expected a rectangular table")
@@ -91,8 +149,13 @@ def _check_duplicates(path, names) -> None:
             seen.add(c)
 
 
-def _to_float(s: pd.Series) -> tuple[np.ndarray | None, int | None]:
-    """(values, None) or (None, index of the first non-numeric entry)."""
+def _to_float(s) -> tuple[np.ndarray | None, int | None]:
+    """(values, None) or (None, index of the first non-numeric entry) of a column: a float array from
+    numpy's path as it is, a pandas Series judged."""
+    if isinstance(s, np.ndarray) and s.dtype == np.float64:
+        return s, None
+    import pandas as pd
+
     dt = s.dtype
     if pd.api.types.is_bool_dtype(dt):
         return None, 0
@@ -133,12 +196,13 @@ def _prescan(path: str, fmt: str) -> tuple[float, float] | None:
         if os.path.getsize(path) < PRESCAN_MIN_BYTES:
             return None
         if fmt == "csv":
-            head = pd.read_csv(path, nrows=2000, dtype=str, keep_default_na=False, skipinitialspace=True)
-            cols = [str(c).strip() for c in head.columns]
-            if TIME_COLUMN not in cols:
-                return None
-            j = cols.index(TIME_COLUMN)
-            t = pd.to_numeric(head.iloc[:, j], errors="coerce").to_numpy(dtype=float)
+            with open(path, "rb") as fh:
+                cols = [c.strip() for c in fh.readline().decode("utf-8").split(",")]
+                if TIME_COLUMN not in cols:
+                    return None
+                j = cols.index(TIME_COLUMN)
+                rows = [ln for ln in (fh.readline() for _ in range(2000)) if ln.strip()]
+            t = np.array([float(ln.split(b",")[j]) for ln in rows])  # anything unexpected: None below
             with open(path, "rb") as fh:
                 fh.seek(max(0, os.path.getsize(path) - 65536))
                 lines = [ln for ln in fh.read().decode("utf-8", "replace").splitlines() if ln.strip()]

@@ -274,3 +274,54 @@ def test_write_error_names_the_target_not_the_temporary_file(tmp_path, rec):
     with pytest.raises(OSError) as ei:
         atomic_write_text(target, "x")
     assert ".tmp" not in str(ei.value)
+
+
+# ------------------------------------------------------------------------- numpy's path and pandas'
+
+_HEAD = "time,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z"
+PLAIN_TEXTS = {
+    "shortest reprs": _HEAD + "\n" + "\n".join(f"{0.01 * k!r},{1e-5 * k!r},{-3.1e-7 * k!r},0.1,{-1e-3 * k!r},2e-3,-9.80665" for k in range(1, 60)) + "\n",
+    "exponents and signs": _HEAD + "\n0,+1E-05,-2.5e+00,3.,.5,-0.0,1e-320\n0.01,1.000000000000000111,2,3,4,5,6\n0.02,7,8,9,10,11,12\n",
+    "empty axis column": _HEAD + "\n0,1,,3,4,5,6\n0.01,1,,3,4,5,6\n0.02,1,,3,4,5,6\n",
+    "NaN spellings": _HEAD + "\n0,1,NaN,3,4,5,6\n0.01,1,nan,3,4,5,6\n0.02,1,NA,3,4,5,6\n",
+    "CRLF, blank lines, spaces": _HEAD.replace(",", " , ") + "\r\n0, 1 ,2,3,4,5,6\r\n\r\n0.01,1,2,3,4,5,6\r\n   \n0.02,1,2,3,4,5,6",
+    "extra column": _HEAD + ",temperature\n0,1,2,3,4,5,6,20.5\n0.01,1,2,3,4,5,6,20.5\n",
+    "underscore": _HEAD + "\n0,1_0,2,3,4,5,6\n0.01,1,2,3,4,5,6\n",
+}
+
+
+@pytest.mark.parametrize("name", sorted(PLAIN_TEXTS))
+def test_numpys_path_reads_what_pandas_reads(tmp_path, monkeypatch, name):
+    """A plain CSV is read with numpy (scenarios.logfields) and pandas is not needed: every column the
+    same bits as pandas' parse of the same file, or, where numpy's path declines (text in a number's
+    place), pandas' own reading."""
+    from northbench.scenarios import logparse
+
+    path = tmp_path / "log.csv"
+    path.write_bytes(PLAIN_TEXTS[name].encode())
+    names, get, n = logparse._read_table(str(path), "csv")
+    with monkeypatch.context() as m:
+        m.setattr(logparse, "_plain_csv", lambda path, data: None)
+        names_pd, get_pd, n_pd = logparse._read_table(str(path), "csv")
+    assert names == names_pd and n == n_pd
+    for c in COLUMNS:
+        a, bad_a = logparse._to_float(get(c))
+        b, bad_b = logparse._to_float(get_pd(c))
+        assert bad_a == bad_b
+        if a is not None:
+            assert same_bits(a, b), c
+    declined = logparse._plain_csv(str(path), None) is None
+    assert declined == (name == "underscore")  # pandas refuses 1_0; numpy's path leaves it to pandas
+
+
+def test_reading_a_plain_csv_imports_no_pandas(tmp_path, rec):
+    """``read_log`` of a plain CSV (what ``northbench align LOG`` does first) does not import pandas:
+    ~0.5 s of a whole command's start-up."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "log.csv"
+    write_log(rec, path)
+    code = f"import sys; from northbench.scenarios.logio import read_log; read_log({str(path)!r}); print('pandas' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
