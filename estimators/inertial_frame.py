@@ -1,0 +1,152 @@
+"""``inertial-frame``: coarse alignment in the inertial frame (i0 / optimisation-based alignment).
+
+On a platform that does not translate on average, the specific force is gravity's reaction, and in the
+inertial frame (the navigation frame n0 frozen at t0) that vector turns about the Earth's axis at the
+Earth rate. The gyros carry the body frame b0 frozen at t0 along (C_b^{b0}(t) = the product of the
+preintegrals), so the specific force can be integrated in b0 as well:
+
+    V^{b0}(t) = ∫₀ᵗ C_b^{b0} f^b dτ          V^{n0}(t) = ∫₀ᵗ C_n^{n0}(τ)·(−g^n) dτ = g ∫₀ᵗ up^{n0}(τ) dτ
+
+and V^{n0}(t) = C_{b0}^{n0}·V^{b0}(t) at every t. C_{b0}^{n0} is C_nb(t0); it is the rotation that best
+maps the one set of vectors onto the other (Wahba's problem, scipy's ``Rotation.align_vectors``), over
+every bin up to the evaluation time with weights Δt_k / t_k (the direction of V(t) is known to ~1/√t).
+Neither an initial heading nor a static platform is needed: the gyros follow any rotation, and the
+integrals average a sway's accelerations (a bounded velocity) against gravity's growing one.
+
+Its error is that of a coarse method: the gyro bias and noise are not estimated. 1σ is the first-order
+error of this very solution (docs/design.md, "Inertial-frame alignment"): the Wahba solution linearised,
+δφ = −M⁻¹ Σ w_k a_k × C·δb_k with M = Σ w_k (|a_k|² I − a_k a_kᵀ), and δb_k propagated from
+
+- the gyro bias (turn-on σ per axis) and angle random walk, through the attitude C_b^{b0} they corrupt;
+- the accelerometer bias and velocity random walk, through V^{b0}.
+
+On a static level platform the gyro-bias term is the classical gyrocompass error b_E / (Ω cos L).
+Units: rad, rad/s, m/s², s; frames NED and FRD.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from northbench.scenarios.earth import earth_rate_ned, heading_from_matrix, heading_jacobian_body
+from northbench.scenarios.measurement import earth_turn, up_reference
+
+from . import params as P
+from .base import Estimate, EstimateBuilder, Estimator, Problem, UnsupportedInput
+from .preintegration import preintegrate
+from .rigid import prefix_products
+
+
+class InertialFrame(Estimator):
+    name = "inertial-frame"
+    version = "1.0"
+    models = ("spatial",)
+    summary = "coarse alignment in the inertial frame (i0): gravity's turn about the Earth's axis, gyro-tracked body, Wahba's problem"
+    online = True
+    family = "analytic"
+    param_constraints = {"bin_s": P.BIN_S}
+
+    def __init__(self, *, bin_s=1.0):
+        self.bin_s = bin_s  # preintegral bin (s): the time step of the integrals V(t)
+
+    def _align(self, problem: Problem) -> Estimate:
+        rec, lat, sensor = problem.record, problem.latitude, problem.sensor
+        if len(rec.gyro_axes) < 3 or len(rec.accel_axes) < 3:
+            raise UnsupportedInput("the inertial-frame alignment needs a gyro and an accelerometer triad")
+        bins = preintegrate(rec, self.bin_s)
+        noise = _Noise(sensor)
+        out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s})
+        sb = np.asarray(sensor.gyro.bias_sigma, dtype=float)
+        for te in problem.eval_times:
+            K = int(np.searchsorted(bins.node_time, te + 1e-9, side="right") - 1)
+            if K < 2:
+                out.add(0.0, np.inf, 0.0, np.inf, np.zeros(3), sb)
+                continue
+            sol = solve(bins, lat, K)
+            s0, sK = sol.sigmas(noise)
+            out.add(sol.heading_end, sK, sol.heading0, s0, np.zeros(3), sb)
+        return out.build()
+
+
+class _Noise:
+    """The sensor model's terms the error propagation needs (rad/s, rad/√s, m/s², m/s/√s, per axis)."""
+
+    def __init__(self, sensor):
+        self.gyro_bias = np.asarray(sensor.gyro.bias_sigma, dtype=float)
+        self.arw = float(np.sqrt(np.mean(np.asarray(sensor.gyro.noise_density, dtype=float) ** 2)))
+        self.accel_bias = np.asarray(sensor.accel.bias_sigma, dtype=float)
+        self.vrw = float(np.sqrt(np.mean(np.asarray(sensor.accel.noise_density, dtype=float) ** 2)))
+
+
+class Solution:
+    """The inertial-frame solution on bins 0..K−1 and the linear maps of its errors.
+
+    ``C``: C_{b0}^{n0} = C_nb(t0); ``C_end``: C_nb at node K; ``heading0``, ``heading_end``: their
+    headings (rad).
+    ``gyro_bias_gain`` (2, 3): ∂(heading at t0, at node K)/∂(constant body gyro bias); ``accel_bias_gain``
+    likewise for an accelerometer bias; ``arw_gain`` (2, K), ``vrw_gain`` (2, K): per bin, the heading
+    variances per unit noise density² (rad²·s per (rad/√s)², per (m/s/√s)²).
+    """
+
+    def __init__(self, C, C_end, gyro_bias_gain, accel_bias_gain, arw_gain, vrw_gain):
+        self.C, self.C_end = C, C_end
+        self.heading0, self.heading_end = float(heading_from_matrix(C)), float(heading_from_matrix(C_end))
+        self.gyro_bias_gain, self.accel_bias_gain = gyro_bias_gain, accel_bias_gain
+        self.arw_gain, self.vrw_gain = arw_gain, vrw_gain
+
+    def sigmas(self, noise: _Noise) -> tuple[float, float]:
+        var = (
+            (self.gyro_bias_gain**2) @ noise.gyro_bias**2
+            + (self.accel_bias_gain**2) @ noise.accel_bias**2
+            + noise.arw**2 * self.arw_gain.sum(axis=1)
+            + noise.vrw**2 * self.vrw_gain.sum(axis=1)
+        )
+        return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
+
+
+def solve(bins, latitude: float, K: int) -> Solution:
+    """The inertial-frame alignment on the first K bins of ``bins`` (preintegrated, bias_hat 0)."""
+    from scipy.spatial.transform import Rotation
+
+    omega = earth_rate_ned(latitude)
+    dt = bins.dt[:K]
+    t_end = bins.node_time[1 : K + 1] - bins.node_time[0]  # time of each integral's end, since t0
+    Bn = prefix_products(bins.dR[:K])  # C_b^{b0} at nodes 0..K
+    B = Bn[:K]
+    f_b = bins.up[:K] * bins.specific_force[:K, None]  # mean specific force of each bin, bin-start frame
+    F = np.einsum("kij,kj->ki", B, f_b) * dt[:, None]  # its b0-frame increment
+    up_n0 = up_reference(omega, bins.t_mid[:K], bins.node_time[0])  # up in n0, mid-bin
+    g = float(np.mean(bins.specific_force[:K]))  # |f|: the scale of both integrals (cancels in the rotation)
+    a = np.cumsum(up_n0 * dt[:, None], axis=0)  # V^{n0}/g
+    b = np.cumsum(F, axis=0) / g  # V^{b0}/g
+    w = dt / np.maximum(t_end, dt)
+    rot, _ = Rotation.align_vectors(a, b, weights=w)
+    C = rot.as_matrix()
+
+    # the linearised Wahba solution: δφ = −M⁻¹ Σ w_k a_k × (C δb_k), δφ a rotation of C in n0
+    M = np.einsum("k,kij->ij", w, np.einsum("ki,ki->k", a, a)[:, None, None] * np.eye(3) - a[:, :, None] * a[:, None, :])
+    C0 = C
+    CK = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T @ C @ Bn[K]  # C_nb at node K
+    D = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T  # n0 → n(t_K)
+    # heading sensitivity to a rotation ξ of C in n0: at t0 ψ(Exp(ξ)C), at t_K ψ(D·Exp(ξ)·C·B_K)
+    h0 = C0 @ heading_jacobian_body(C0)
+    hK = D.T @ CK @ heading_jacobian_body(CK)
+    gains = []
+    for h, direct in ((h0, False), (hK, True)):
+        u = np.linalg.solve(M, h)
+        gk = -w[:, None] * np.cross(u, a) @ C  # (K, 3): δψ = Σ g_k·δb_k, δb_k in b0  (row k: −w_k Cᵀ(u × a_k))
+        G = np.cumsum(gk[::-1], axis=0)[::-1]  # Σ_{k ≥ j} g_k
+        # accelerometer: δb_k = Σ_{j≤k} B_j ε_j Δt_j / g
+        vrw = dt * np.sum(G**2, axis=1) / g**2
+        accel = np.einsum("k,kji,kj->i", dt, B, G) / g
+        # gyro: bin l's error ε_l (body) turns every later node by B_l ε_l, δb_k = −Σ_{j≤k} F_j/g × δθ_j
+        GxF = np.cross(G, F / g)
+        H = np.zeros_like(GxF)
+        H[:-1] = np.cumsum(GxF[::-1], axis=0)[::-1][1:]  # Σ_{j > l} G_j × F_j/g
+        if direct:  # the heading at t_K also turns with the attitude error of node K itself
+            H = H - C.T @ h
+        arw = dt * np.sum(H**2, axis=1)
+        gyro = -np.einsum("k,kji,kj->i", dt, B, H)
+        gains.append((gyro, accel, arw, vrw))
+    gyro, accel, arw, vrw = (np.array(x) for x in zip(*gains))
+    return Solution(C, CK, gyro, accel, arw, vrw)
