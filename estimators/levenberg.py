@@ -1,0 +1,110 @@
+"""Levenberg–Marquardt over a gtsam factor graph, its loop in Python.
+
+gtsam's ``LevenbergMarquardtOptimizer`` keeps its values in C++. Each call it makes to a Python
+``CustomFactor`` (the levelling and zeroth-order factors of ``spatial_graph``) then receives a copy of
+the whole ``Values``, because pybind11 copies a C++ reference it has not wrapped. That is O(nodes) per
+factor call, so O(nodes²) per linearisation. ``optimize`` runs gtsam's algorithm: Marquardt's
+diagonal damping, the λ schedule, the model-fidelity test and the convergence test of
+``LevenbergMarquardtOptimizer`` with ``useFixedLambdaFactor``. gtsam still linearises, builds the
+damped system and eliminates it (QR or Cholesky, as the params say). Only the loop runs in Python, so
+the callbacks see the caller's own ``Values``. ``tests/test_levenberg.py`` holds it to gtsam's
+optimiser on the same graphs; benchmarks/RESULTS.md has what it costs against that optimiser.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+# constants of gtsam's LevenbergMarquardtParams that its Python binding does not expose
+MIN_MODEL_FIDELITY = 1e-3
+MIN_DIAGONAL = 1e-6
+MAX_DIAGONAL = 1e32
+_EPS = np.finfo(float).eps
+
+
+def _converged(rel_tol: float, abs_tol: float, err_tol: float, current: float, new: float) -> bool:
+    """gtsam's checkConvergence."""
+    if new <= err_tol:
+        return True
+    decrease = current - new
+    return decrease / current <= rel_tol or decrease <= abs_tol
+
+
+def _sqrt_hessian_diagonal(linear: gtsam.GaussianFactorGraph, keys: list[int], dims: np.ndarray) -> np.ndarray:
+    """√diag(AᵀA) of the whitened linear system, clamped as gtsam clamps it; columns in ``keys`` order."""
+    S = linear.sparseJacobian_()  # 1-indexed (row, column, value) of [A | b]; columns: keys ascending
+    n = int(dims.sum())
+    col = S[1].astype(np.int64) - 1
+    a = col < n
+    d = np.bincount(col[a], weights=S[2][a] ** 2, minlength=n)
+    return np.sqrt(np.clip(d, MIN_DIAGONAL, MAX_DIAGONAL))
+
+
+def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams) -> tuple[gtsam.Values, int]:
+    """Minimise ``graph`` from ``values``; returns (the solution, outer iterations)."""
+    ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
+    qr = params.getLinearSolverType() in ("MULTIFRONTAL_QR", "SEQUENTIAL_QR")
+    diagonal = params.getDiagonalDamping()
+    lam, factor = params.getlambdaInitial(), params.getlambdaFactor()
+    lam_lo, lam_hi = params.getlambdaLowerBound(), params.getlambdaUpperBound()
+    rel_tol, abs_tol, err_tol = params.getRelativeErrorTol(), params.getAbsoluteErrorTol(), params.getErrorTol()
+    keys = sorted(values.keys())  # the column order of sparseJacobian_
+    zero = values.zeroVectors()
+    dims = np.array([zero.at(k).size for k in keys])
+    starts = np.concatenate([[0], np.cumsum(dims)])
+
+    x = values
+    error = graph.error(x)
+    iterations = 0
+    if error <= err_tol:
+        return x, 0
+    while True:
+        linear = graph.linearize(x)
+        scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
+        previous = error
+        while True:  # tryLambda until a step is taken or the search stops
+            damped = gtsam.GaussianFactorGraph()
+            damped.push_back(linear)
+            sigma = 1.0 / np.sqrt(lam)
+            for i, key in enumerate(keys):
+                dim = int(dims[i])
+                damped.add(gtsam.JacobianFactor(key, np.diag(scale[starts[i] : starts[i + 1]]), np.zeros(dim), gtsam.noiseModel.Isotropic.Sigma(dim, sigma)))
+            try:
+                tree = damped.eliminateMultifrontal(ordering, gtsam.EliminateQR) if qr else damped.eliminateMultifrontal(ordering)
+                delta = tree.optimize()
+                solved = True
+            except RuntimeError:  # gtsam's IndeterminateLinearSystemException: raise λ and retry
+                solved = False
+            successful = stop = False
+            fidelity = 0.0
+            if solved:
+                old_lin = linear.error(gtsam.VectorValues.Zero(delta))
+                lin_change = old_lin - linear.error(delta)
+                if lin_change >= 0:
+                    x_new = x.retract(delta)
+                    new_error = graph.error(x_new)
+                    change = error - new_error
+                    if lin_change > _EPS * old_lin:
+                        fidelity = change / lin_change
+                        successful = fidelity > MIN_MODEL_FIDELITY
+                    else:
+                        successful = True
+                    if abs(change) < rel_tol * error:
+                        stop = True
+            if successful:
+                x, error = x_new, new_error
+                lam = max(lam / factor, lam_lo)
+                break
+            if stop:
+                break
+            lam *= factor
+            if lam >= lam_hi:
+                stop = True
+                break
+        iterations += 1
+        if stop and not successful:
+            return x, iterations
+        if iterations >= params.getMaxIterations() or _converged(rel_tol, abs_tol, err_tol, previous, error):
+            return x, iterations
+

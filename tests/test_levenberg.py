@@ -1,0 +1,95 @@
+"""``estimators.levenberg.optimize`` is gtsam's Levenberg–Marquardt, its loop in Python.
+
+Held to gtsam's own ``LevenbergMarquardtOptimizer`` on the same graphs, with the same params: the spatial
+graph (stock AHRSFactors, the Python levelling factor, bias priors) from the rigid start and from a
+start far from the minimum, where steps are rejected and λ rises. The same λ path gives the same iterates,
+so the two agree to rounding, not to a convergence tolerance. With a smaller first λ (the heading, a
+common rotation of every node, is damped by λ·diag H until λ falls below ~1e-10) the minimum is the
+same to a small fraction of the heading's σ, in fewer iterations.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from northbench.estimators import levenberg
+from northbench.estimators.heading_search import CoarseSearch, global_start, lm_params, spatial_noise
+from northbench.estimators.marginals import marginal_covariances
+from northbench.estimators.preintegration import preintegrate
+from northbench.estimators.rigid import RigidProblem
+from northbench.estimators.spatial_graph import A, B, R, SpatialFactors
+from northbench.scenarios import ScenarioSpec, generate
+from northbench.scenarios.earth import heading_from_matrix
+from northbench.scenarios.geometry import so3_exp, wrap_angle
+
+
+def _gtsam_default_lambda(max_iterations: int) -> gtsam.LevenbergMarquardtParams:
+    p = lm_params(max_iterations)
+    p.setlambdaInitial(gtsam.LevenbergMarquardtParams().getlambdaInitial())
+    return p
+
+
+@pytest.fixture(scope="module")
+def graph():
+    spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=120, rate_hz=100, grade="tactical", gyro_axes="xyz", gyro_sigma_deg_h=3.0, heading_deg=25.0)
+    rec, truth = generate(spec, 2)
+    N, vrw = spatial_noise(truth.sensor)
+    bins = preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=vrw)
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, "exact")
+    k = bins.K
+    C0, b, a, _ = global_start(CoarseSearch(rec, truth.latitude, truth.sensor), RigidProblem(F, k), bins.node_time[k])
+    return F, F.graph(k), k, C0, b, a
+
+
+def _max_rotation_difference(x: gtsam.Values, y: gtsam.Values, k: int) -> float:
+    return max(float(np.abs(gtsam.Rot3.Logmap(x.atRot3(R(i)).between(y.atRot3(R(i))))).max()) for i in range(k + 1))
+
+
+def _both(g, v0, params):
+    opt = gtsam.LevenbergMarquardtOptimizer(g, v0, params)
+    ref = opt.optimize()
+    x, iterations = levenberg.optimize(g, v0, params)
+    return x, iterations, ref, opt.iterations()
+
+
+def test_equals_gtsams_optimiser_from_the_rigid_start(graph):
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(C0, b, k, accel_bias=a)
+    x, it, ref, it_ref = _both(g, v0, _gtsam_default_lambda(100))
+    assert it == it_ref > 1
+    assert _max_rotation_difference(x, ref, k) < 1e-12
+    assert np.abs(x.atVector(B) - ref.atVector(B)).max() < 1e-15  # rad/s; the bias is ~1e-6
+    assert np.abs(x.atVector(A) - ref.atVector(A)).max() < 1e-12  # m/s²
+    assert g.error(x) == pytest.approx(g.error(ref), rel=1e-12)
+
+
+def test_equals_gtsams_optimiser_where_steps_are_rejected(graph):
+    """Started 2.4 rad from the rigid minimum with a gyro bias 1e-4 rad/s off, gtsam rejects steps and
+    raises λ on the way (its last λ is above λ₀·10⁻ⁱᵗᵉʳᵃᵗⁱᵒⁿˢ): the same path, the same stop."""
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(so3_exp(np.array([1.0, -0.8, 2.0])) @ C0, b + 1e-4, k, accel_bias=a)
+    params = _gtsam_default_lambda(30)
+    opt = gtsam.LevenbergMarquardtOptimizer(g, v0, params)
+    ref = opt.optimize()
+    assert opt.lambda_() > 2.0 * params.getlambdaInitial() * 10.0 ** -opt.iterations()  # a step was rejected
+    x, it = levenberg.optimize(g, v0, params)
+    assert it == opt.iterations()
+    assert g.error(x) == pytest.approx(g.error(ref), rel=1e-10)
+    assert _max_rotation_difference(x, ref, k) < 1e-9
+    assert g.error(x) < 1e-6 * g.error(v0)
+
+
+def test_a_small_first_lambda_reaches_the_same_minimum_in_fewer_iterations(graph):
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(C0, b, k, accel_bias=a)
+    small = lm_params(100)
+    small.setlambdaInitial(1e-10)
+    x, it = levenberg.optimize(g, v0, small)
+    ref, it_ref = levenberg.optimize(g, v0, _gtsam_default_lambda(100))
+    assert it < it_ref
+    sigma = np.sqrt(marginal_covariances(g, ref, [R(0)])[R(0)][2, 2])  # ~ the heading σ, rad
+    h = heading_from_matrix(F.nav_attitude(0, x.atRot3(R(0))))
+    h_ref = heading_from_matrix(F.nav_attitude(0, ref.atRot3(R(0))))
+    assert abs(wrap_angle(h - h_ref)) < 1e-4 * sigma
+    assert g.error(x) == pytest.approx(g.error(ref), rel=1e-9)
