@@ -10,15 +10,19 @@ preintegrals), so the specific force can be integrated in b0 as well:
 and V^{n0}(t) = C_{b0}^{n0}·V^{b0}(t) at every t. C_{b0}^{n0} is C_nb(t0); it is the rotation that best
 maps the one set of vectors onto the other (Wahba's problem, scipy's ``Rotation.align_vectors``), over
 every bin up to the evaluation time with weights Δt_k / t_k (the direction of V(t) is known to ~1/√t).
+The accelerometer bias is estimated with it (Gauss–Newton from the Wahba solution, under its turn-on
+prior): a bias that turns with the body adds to V^{b0} what the Earth's turn adds on a turning base.
 Neither an initial heading nor a static platform is needed: the gyros follow any rotation, and the
 integrals average a sway's accelerations (a bounded velocity) against gravity's growing one.
 
-Its error is that of a coarse method: the gyro bias and noise are not estimated. 1σ is the first-order
-error of this very solution (docs/design.md, "Inertial-frame alignment"): the Wahba solution linearised,
-δφ = −M⁻¹ Σ w_k a_k × C·δb_k with M = Σ w_k (|a_k|² I − a_k a_kᵀ), and δb_k propagated from
+Its error is that of a coarse method: the gyro bias is not estimated. 1σ is the first-order error of
+this very solution (docs/design.md, "Inertial-frame alignment"): the least squares linearised,
+δx = (δφ, δ∇) = A⁻¹ Σ w_k J_kᵀ C·δb_k (A its normal matrix, J_k its Jacobian), and the errors δb_k of
+the body-side integrals propagated from
 
 - the gyro bias (turn-on σ per axis) and angle random walk, through the attitude C_b^{b0} they corrupt;
-- the accelerometer bias and velocity random walk, through V^{b0}.
+- the accelerometer's velocity random walk, through V^{b0}, and its bias, through the prior's pull on
+  the estimated bias.
 
 On a static level platform the gyro-bias term is the classical gyrocompass error b_E / (Ω cos L).
 Units: rad, rad/s, m/s², s; frames NED and FRD.
@@ -29,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from northbench.scenarios.earth import earth_rate_ned, heading_from_matrix, heading_jacobian_body
+from northbench.scenarios.geometry import exp1, skew
 from northbench.scenarios.measurement import earth_turn, up_reference
 
 from . import params as P
@@ -62,7 +67,7 @@ class InertialFrame(Estimator):
             if K < 2:
                 out.add(0.0, np.inf, 0.0, np.inf, np.zeros(3), sb)
                 continue
-            sol = solve(bins, lat, K)
+            sol = solve(bins, lat, K, noise)
             s0, sK = sol.sigmas(noise)
             out.add(sol.heading_end, sK, sol.heading0, s0, np.zeros(3), sb)
         return out.build()
@@ -104,8 +109,14 @@ class Solution:
         return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
 
 
-def solve(bins, latitude: float, K: int) -> Solution:
-    """The inertial-frame alignment on the first K bins of ``bins`` (preintegrated, bias_hat 0)."""
+def solve(bins, latitude: float, K: int, noise: _Noise | None = None, iterations: int = 4) -> Solution:
+    """The inertial-frame alignment on the first K bins of ``bins`` (preintegrated, bias_hat 0).
+
+    With ``noise`` the accelerometer bias ∇ (body, constant) is estimated with C: the body-side
+    integrals then are b_k − Q_k·∇/g, Q_k = Σ_{j≤k} C_{b_j}^{b0} Δt_j (a bias that turns with the body
+    is what swamps the Earth's signal on a turning base), by Gauss–Newton from the Wahba solution, with
+    ∇'s prior weighted as the velocity random walk weights the integrals. Without, ∇ = 0.
+    """
     from scipy.spatial.transform import Rotation
 
     omega = earth_rate_ned(latitude)
@@ -122,9 +133,29 @@ def solve(bins, latitude: float, K: int) -> Solution:
     w = dt / np.maximum(t_end, dt)
     rot, _ = Rotation.align_vectors(a, b, weights=w)
     C = rot.as_matrix()
+    Q = np.cumsum(B * dt[:, None, None], axis=0) / g  # ∂b_k/∂∇ (s²/m · m/s² → s)
+    if noise is None:
+        lam = np.full(3, np.inf)
+    else:  # the weights are Δt/t ≈ (Δt·VRW²/g²) / var(b_k): the prior in the same units
+        lam = float(np.mean(dt)) * max(noise.vrw, 1e-9) ** 2 / g**2 / np.maximum(noise.accel_bias, 1e-9) ** 2
+    est = np.isfinite(lam)
+    nabla = np.zeros(3)
+    # r_k = a_k − C·(b_k − Q_k∇) + [C b̃_k ×]δφ: Gauss–Newton in (δφ, ∇ on the estimated axes)
+    for _ in range(iterations if est.any() else 0):
+        bt = b - Q @ nabla
+        cb = bt @ C.T
+        J = np.concatenate([skew(cb), np.einsum("ij,kjl->kil", C, Q)[:, :, est]], axis=2)  # (K, 3, 3+m)
+        e = a - cb
+        Lam = np.diag(np.concatenate([np.zeros(3), lam[est]]))
+        A = np.einsum("k,kri,krj->ij", w, J, J) + Lam
+        x = -np.linalg.solve(A, np.einsum("k,kri,kr->i", w, J, e) + Lam @ np.concatenate([np.zeros(3), nabla[est]]))
+        C = exp1(x[:3]) @ C
+        nabla[est] += x[3:]
+    # the error propagation linearises at the noise-free reference vectors a_k (Shuster's covariance of
+    # Wahba's problem): at C·b̃_k the noise itself would add curvature along the weak heading direction
+    J = np.concatenate([skew(a), np.einsum("ij,kjl->kil", C, Q)[:, :, est]], axis=2)
+    A = np.einsum("k,kri,krj->ij", w, J, J) + np.diag(np.concatenate([np.zeros(3), lam[est]]))
 
-    # the linearised Wahba solution: δφ = −M⁻¹ Σ w_k a_k × (C δb_k), δφ a rotation of C in n0
-    M = np.einsum("k,kij->ij", w, np.einsum("ki,ki->k", a, a)[:, None, None] * np.eye(3) - a[:, :, None] * a[:, None, :])
     C0 = C
     CK = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T @ C @ Bn[K]  # C_nb at node K
     D = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T  # n0 → n(t_K)
@@ -133,12 +164,16 @@ def solve(bins, latitude: float, K: int) -> Solution:
     hK = D.T @ CK @ heading_jacobian_body(CK)
     gains = []
     for h, direct in ((h0, False), (hK, True)):
-        u = np.linalg.solve(M, h)
-        gk = -w[:, None] * np.cross(u, a) @ C  # (K, 3): δψ = Σ g_k·δb_k, δb_k in b0  (row k: −w_k Cᵀ(u × a_k))
+        # δx = A⁻¹ Σ_k w_k J_kᵀ C δb_k for an error δb_k of the body-side integrals: δψ = Σ_k g_k·δb_k
+        u = np.linalg.solve(A, np.concatenate([h, np.zeros(int(est.sum()))]))
+        gk = w[:, None] * np.einsum("ji,kjr,r->ki", C, J, u)  # (K, 3): g_k = w_k Cᵀ J_k u, in b0
         G = np.cumsum(gk[::-1], axis=0)[::-1]  # Σ_{k ≥ j} g_k
-        # accelerometer: δb_k = Σ_{j≤k} B_j ε_j Δt_j / g
+        # accelerometer noise: δb_k = Σ_{j≤k} B_j ε_j Δt_j / g
         vrw = dt * np.sum(G**2, axis=1) / g**2
-        accel = np.einsum("k,kji,kj->i", dt, B, G) / g
+        # accelerometer bias: unestimated axes corrupt the integrals (δb_k = Q_k ∇); estimated ones
+        # err only by the prior's pull, δx = −A⁻¹Λ[0; ∇]
+        accel = np.einsum("kji,kj->i", Q, gk)
+        accel[est] = -lam[est] * u[3:]
         # gyro: bin l's error ε_l (body) turns every later node by B_l ε_l, δb_k = −Σ_{j≤k} F_j/g × δθ_j
         GxF = np.cross(G, F / g)
         H = np.zeros_like(GxF)

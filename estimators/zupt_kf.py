@@ -96,6 +96,8 @@ class _Run:
     def _start(self):
         """Stage 1 on bins 0..Kc−1, and the filter's initial state at node Kc."""
         b, Kc = self.bins, self.Kc
+        # stage 1 without its accelerometer-bias estimate: the filter's initial covariance then holds the
+        # heading's dependence on the bias through the gains, and the tilt it leaves is the bias's
         sol = inertial_frame_solve(b, self.lat, Kc)
         self.stage1 = sol
         self.C = sol.C_end.copy()  # nominal C_nb
@@ -160,7 +162,7 @@ class _Run:
         if K < 2:
             return 0.0, np.inf, 0.0, np.inf, np.zeros(3), self.sbg
         if K <= self.Kc:  # still in stage 1
-            sol = inertial_frame_solve(b, self.lat, K)
+            sol = inertial_frame_solve(b, self.lat, K, self.noise)
             s0, sK = sol.sigmas(self.noise)
             return sol.heading_end, sK, sol.heading0, s0, np.zeros(3), self.sbg
         if self.k is None:

@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from northbench.estimators.inertial_frame import InertialFrame, solve
+from northbench.estimators.inertial_frame import InertialFrame, _Noise, solve
 from northbench.estimators.preintegration import preintegrate
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.earth import OMEGA_IE, attitude_from_euler, earth_rate_ned, gravity_ned
 from northbench.scenarios.geometry import wrap_angle
 from northbench.scenarios.record import ImuRecord
+from northbench.scenarios.sensors import sensor_model
 
 
 def _static_record(heading, latitude, gyro_bias=np.zeros(3), accel_bias=np.zeros(3), duration=600.0, rate=100.0):
@@ -56,17 +57,20 @@ def test_a_horizontal_gyro_bias_gives_the_classical_gyrocompass_error(heading_de
     assert abs(north) < 0.03 * abs(east)
 
 
-def test_the_first_order_gains_are_the_solutions_own_response():
+@pytest.mark.parametrize("estimate_accel_bias", [False, True])
+def test_the_first_order_gains_are_the_solutions_own_response(estimate_accel_bias):
     """Every bias axis, gyro and accelerometer (the vertical gyro bias turns the tracked body frame, an
-    error coarse's mean gyro does not have): the gains against finite differences of the solution."""
+    error coarse's mean gyro does not have): the gains against finite differences of the solution,
+    with the accelerometer bias left out of the model and estimated (then it errs by its prior's pull)."""
     lat, psi = np.radians(55.0), np.radians(-70.0)
-    ref = solve(preintegrate(_static_record(psi, lat), 1.0), lat, 600)
+    noise = _Noise(sensor_model("tactical")) if estimate_accel_bias else None
+    ref = solve(preintegrate(_static_record(psi, lat), 1.0), lat, 600, noise)
     for kind, step, gain in (("gyro", 1e-7, ref.gyro_bias_gain), ("accel", 1e-3, ref.accel_bias_gain)):
         for i in range(3):
             d = np.zeros(3)
             d[i] = step
             rec = _static_record(psi, lat, **({"gyro_bias": d} if kind == "gyro" else {"accel_bias": d}))
-            sol = solve(preintegrate(rec, 1.0), lat, 600)
+            sol = solve(preintegrate(rec, 1.0), lat, 600, noise)
             fd = wrap_angle(np.array([sol.heading0 - ref.heading0, sol.heading_end - ref.heading_end])) / step
             assert np.allclose(fd, gain[:, i], rtol=2e-2, atol=2e-2 * np.abs(gain).max()), (kind, i, fd, gain[:, i])
 
