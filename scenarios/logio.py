@@ -46,7 +46,7 @@ __all__ = [
     "LogWarning",
     "WriteError",
     "read_log",
-    "write_log",
+    "write_log",  # noqa: F822 - resolved lazily by __getattr__ (the writer imports pandas)
     "atomic_write_text",
     "atomic_write_bytes",
     "COLUMNS",

@@ -9,7 +9,6 @@ averages the horizontal gyro bias away.
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest

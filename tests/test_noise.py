@@ -48,6 +48,7 @@ def _check(cov, identified=0.75):
         assert h >= 0.9 * n, f"{k}: {h}/{n} stated intervals hold the truth"
 
 
+@pytest.mark.slow  # Monte Carlo coverage over seeds: the slow statistical step
 def test_gauss_markov_bias_white_noise_intervals_cover_the_truth():
     """1 h at 10 Hz, gyro and accelerometer white noise + a Gauss–Markov bias (T = 60 s, 100 s)."""
     kw = dict(grade="stim300", gyro_arw_deg_rt_h=0.15, gyro_instability_deg_h=3.0, gyro_correlation_time_s=60.0,
@@ -69,6 +70,7 @@ def test_gauss_markov_bias_white_noise_intervals_cover_the_truth():
     assert cov[("gyro", "correlation_time_s")][3] < 1.5
 
 
+@pytest.mark.slow  # Monte Carlo coverage over seeds: the slow statistical step
 def test_rate_random_walk_intervals_cover_the_truth():
     """4 h at 2 Hz, gyro white noise + rate random walk."""
     kw = dict(grade="stim300", gyro_arw_deg_rt_h=0.05, gyro_rrw_deg_h_rt_h=3.0)

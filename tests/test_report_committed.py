@@ -1,0 +1,182 @@
+"""Reports beyond one rendering: spec and command-line errors, a failed or killed render leaving the
+previous report, and the committed runs: a fresh clone re-renders every committed report from them
+alone, and ``--recompute`` reproduces them bit for bit. (tests/test_report.py renders every report.)"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from northbench.compare.cli import main
+from northbench.compare.report import ReportError, load_spec, render
+
+ROOT = Path(__file__).resolve().parent.parent
+REPORTS = ["summary", "paper", "baking", "mixed"]
+
+TINY = """
+[report]
+kind = "summary"
+title = "tiny"
+[options]
+order = ["carousel", "random", "static"]
+[[estimator]]
+name = "coarse"
+[[estimator]]
+name = "ekf"
+initial_heading_error_deg = 5
+[campaigns.carousel]
+campaign = { name = "tiny-carousel", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "carousel", duration_s = 20, rate_hz = 50 }
+[campaigns.random]
+campaign = { name = "tiny-random", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "random-yaw", duration_s = 20, rate_hz = 50 }
+[campaigns.static]
+campaign = { name = "tiny-static", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
+scenario = { motion = "static", duration_s = 20, rate_hz = 50, grade = "navigation" }
+"""
+
+
+def test_spec_errors_name_the_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[report]\nkind = "summary"\nfoo = 1\n[campaigns.a]\ncampaign = { runs = 1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n')
+    with pytest.raises(ReportError, match=r"report\.foo"):
+        load_spec(bad)
+    bad.write_text('[report]\nkind = "summary"\n[campaigns.a]\ncampaign = { runs = 1 }\nscenario = { duration_s = -1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n')
+    with pytest.raises(ReportError, match="duration_s"):
+        load_spec(bad)
+    bad.write_text('[report]\nkind = "summary"\n[campaigns.a]\ncampaign = { runs = 1 }\n[[campaigns.a.estimator]]\nname = "coarse"\n[campaigns.a.quick]\nestimators = ["nope"]\n')
+    with pytest.raises(ReportError, match="nope"):
+        load_spec(bad)
+
+
+def test_cli_unknown_report_is_one_line(capsys):
+    assert main(["report", "no-such-report"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no-such-report" in err
+
+
+def test_cli_report_quick_from_a_spec_path(tmp_path, capsys):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    out = tmp_path / "out"
+    args = ["report", str(spec), "--quick", "--executor", "serial", "--results", str(tmp_path / "res"), "--out", str(out)]
+    assert main(args) == 0
+    assert "2 figure(s)" in capsys.readouterr().out
+    assert (out / "index.html").is_file() and (out / "accuracy_vs_time.png").stat().st_size > 0
+    assert {p.name for p in (tmp_path / "res").iterdir()} == {"tiny-carousel-quick", "tiny-random-quick", "tiny-static-quick"}
+    assert main(args) == 0
+    assert "0 run(s) computed" in capsys.readouterr().out
+
+
+def test_failed_render_leaves_the_previous_report(tmp_path, monkeypatch):
+    """A render that fails after its campaigns (or is interrupted) must not have removed the last good report;
+    a later good render replaces it and drops files the new one no longer has."""
+    import northbench.compare.reports_lib.summary as summary
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    out, res = tmp_path / "out", tmp_path / "res"
+    first = render(str(spec), size="quick", executor="serial", results=res, out=out)
+    before = {f: (out / f).read_bytes() for f in first.files + ["manifest.json"]}
+    (out / "stale.png").write_bytes(b"x")
+    man = json.loads((out / "manifest.json").read_text())
+    man["files"].append("stale.png")
+    (out / "manifest.json").write_text(json.dumps(man))
+    before["manifest.json"] = (out / "manifest.json").read_bytes()
+
+    real = summary.render
+
+    def broken(R):
+        real(R)
+        raise RuntimeError("renderer failed at the end")
+
+    monkeypatch.setattr(summary, "render", broken)
+    with pytest.raises(RuntimeError):
+        render(str(spec), size="quick", executor="serial", results=res, out=out)
+    assert {f: (out / f).read_bytes() for f in before} == before
+    assert not list(tmp_path.glob(".out.rendering-*"))  # the staging directory is gone
+
+    monkeypatch.setattr(summary, "render", real)
+    again = render(str(spec), size="quick", executor="serial", results=res, out=out)
+    assert not (out / "stale.png").exists()
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == sorted(again.files + ["manifest.json"])
+
+
+def test_stale_staging_directory_of_a_killed_render_is_removed(tmp_path):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    dead = tmp_path / ".out.rendering-999999999-abc"  # no such process
+    dead.mkdir()
+    (dead / "index.md").write_text("half")
+    render(str(spec), size="quick", executor="serial", results=tmp_path / "res", out=tmp_path / "out")
+    assert not dead.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REPORTS)
+def test_quick_render(tmp_path, name):
+    """The --quick size of each report, with the default process executor (≤ 2 min each on an idle 2-core machine)."""
+    r = render(name, size="quick", executor="processes", results=tmp_path / "results", out=tmp_path / "out")
+    man = json.loads((r.out / "manifest.json").read_text())
+    assert man["figures"] and all((r.out / f).stat().st_size > 0 for f in man["files"])
+    assert r.wall_s < 600
+    r2 = render(name, size="quick", executor="processes", results=tmp_path / "results", out=tmp_path / "out")
+    assert all(c.computed == 0 for c in r2.campaigns)
+
+
+def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
+    import subprocess
+    import sys
+
+    nb = [sys.executable, "-m", "northbench"]
+    root = Path(__file__).resolve().parent.parent
+    reps = subprocess.run(nb + ["list", "reports"], cwd=root, capture_output=True, text=True).stdout
+    camps = subprocess.run(nb + ["list", "campaigns"], cwd=root, capture_output=True, text=True).stdout
+    assert "summary" in reps and "smoke" not in reps and "smoke" in camps and "summary" not in camps
+    r = subprocess.run(nb + ["report", "smoke"], cwd=root, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().endswith("run it with 'northbench run smoke'") and "\n" not in r.stderr.strip()
+
+
+def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path):
+    from northbench.compare.report import ReportError, render
+    from northbench.compare.store import read_committed, write_compacted
+
+    out = tmp_path / "summary-test"
+    first = render("summary", size="test", executor="serial", results=tmp_path / "a", out=out)
+    assert sum(c.computed for c in first.campaigns) > 0
+    runs = sorted((out / "runs").glob("*.parquet"))
+    assert len(runs) == 3
+    detail = (out / "detail.csv").read_text()
+    # a fresh clone: no results store at all, only the committed runs
+    second = render("summary", size="test", executor="serial", results=tmp_path / "empty", out=out)
+    assert all(c.computed == 0 and c.committed == c.planned for c in second.campaigns)
+    assert (out / "detail.csv").read_text() == detail  # the same rows, timings included: the same tables
+    # --recompute: computed again from nothing, checked bit-for-bit against the committed rows
+    third = render("summary", size="test", executor="serial", results=tmp_path / "c", out=out, recompute=True)
+    assert all(c.computed == c.planned for c in third.campaigns)
+    # a committed row that the code does not reproduce is reported and the report is kept
+    df = read_committed(runs[0])
+    df.loc[0, "heading_est_deg"] += 1e-9
+    write_compacted(df, runs[0])
+    with pytest.raises(ReportError, match="not reproduced"):
+        render("summary", size="test", executor="serial", results=tmp_path / "d", out=out, recompute=True)
+
+
+def _committed_reports():
+    return sorted(p.parent.parent.name for p in (ROOT / "reports").glob("*/runs/*.parquet") if not p.parent.parent.name.endswith(("-quick", "-test")))
+
+
+@pytest.mark.parametrize("name", sorted(set(_committed_reports())))
+def test_a_committed_report_re_renders_from_its_committed_runs_alone(name):
+    """Every run a committed report needs is in its runs/ with the key today's code gives it: a fresh
+    clone re-renders it without computing (after a change to the code that makes rows, re-render it)."""
+    from northbench.compare.store import read_committed
+
+    spec = load_spec(name)
+    for cid in spec.campaigns:
+        camp = spec.campaign(cid, "full")
+        have = set(read_committed(ROOT / "reports" / name / "runs" / f"{camp.name}.parquet")["key"])
+        missing = set(camp.keys()) - have
+        assert not missing, f"reports/{name}: {len(missing)} of {len(camp.keys())} runs of {camp.name} are not among its committed runs (made by other code, or a new configuration): run 'northbench report {name}'"
