@@ -59,7 +59,7 @@ class InertialFrame(Estimator):
         if len(rec.gyro_axes) < 3 or len(rec.accel_axes) < 3:
             raise UnsupportedInput("the inertial-frame alignment needs a gyro and an accelerometer triad")
         bins = preintegrate(rec, self.bin_s)
-        noise = _Noise(sensor)
+        noise = SensorNoise(sensor)
         out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s})
         sb = np.asarray(sensor.gyro.bias_sigma, dtype=float)
         for te in problem.eval_times:
@@ -73,8 +73,10 @@ class InertialFrame(Estimator):
         return out.build()
 
 
-class _Noise:
-    """The sensor model's terms the error propagation needs (rad/s, rad/√s, m/s², m/s/√s, per axis)."""
+class SensorNoise:
+    """The sensor model's terms the field methods' error models need: gyro and accelerometer turn-on bias σ
+    per axis (rad/s, m/s²), and the angle and velocity random walk as one isotropic density (rad/√s,
+    m/s/√s)."""
 
     def __init__(self, sensor):
         self.gyro_bias = np.asarray(sensor.gyro.bias_sigma, dtype=float)
@@ -99,7 +101,7 @@ class Solution:
         self.gyro_bias_gain, self.accel_bias_gain = gyro_bias_gain, accel_bias_gain
         self.arw_gain, self.vrw_gain = arw_gain, vrw_gain
 
-    def sigmas(self, noise: _Noise) -> tuple[float, float]:
+    def sigmas(self, noise: SensorNoise) -> tuple[float, float]:
         var = (
             (self.gyro_bias_gain**2) @ noise.gyro_bias**2
             + (self.accel_bias_gain**2) @ noise.accel_bias**2
@@ -109,7 +111,7 @@ class Solution:
         return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
 
 
-def solve(bins, latitude: float, K: int, noise: _Noise | None = None, iterations: int = 4) -> Solution:
+def solve(bins, latitude: float, K: int, noise: SensorNoise | None = None, iterations: int = 4) -> Solution:
     """The inertial-frame alignment on the first K bins of ``bins`` (preintegrated, bias_hat 0).
 
     With ``noise`` the accelerometer bias ∇ (body, constant) is estimated with C: the body-side

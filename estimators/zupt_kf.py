@@ -32,6 +32,7 @@ from northbench.scenarios.measurement import earth_turn
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, UnsupportedInput
+from .inertial_frame import SensorNoise
 from .inertial_frame import solve as inertial_frame_solve
 from .preintegration import preintegrate
 from .rigid import prefix_products
@@ -80,11 +81,8 @@ class _Run:
         self.bins, self.lat = bins, lat
         self.omega = earth_rate_ned(lat)
         self.g = np.array([0.0, 0.0, normal_gravity(lat)])
-        self.Ng = float(np.sqrt(np.mean(np.asarray(sensor.gyro.noise_density, dtype=float) ** 2)))
-        self.Na = float(np.sqrt(np.mean(np.asarray(sensor.accel.noise_density, dtype=float) ** 2)))
-        self.sbg = np.asarray(sensor.gyro.bias_sigma, dtype=float)
-        self.sba = np.asarray(sensor.accel.bias_sigma, dtype=float)
-        self.noise = type("N", (), {"gyro_bias": self.sbg, "accel_bias": self.sba, "arw": self.Ng, "vrw": self.Na})()
+        self.noise = n = SensorNoise(sensor)
+        self.Ng, self.Na, self.sbg, self.sba = n.arw, n.vrw, n.gyro_bias, n.accel_bias
         self.Kc = int(np.clip(np.searchsorted(bins.node_time, bins.node_time[0] + coarse_s - 1e-9), 2, bins.K))
         vs = velocity_sigma if velocity_sigma is not None else VELOCITY_FLOOR * self.Na * np.sqrt(bin_s)
         self.R = max(float(vs), 1e-9) ** 2 * np.eye(3)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from northbench.estimators.inertial_frame import InertialFrame, _Noise, solve
+from northbench.estimators.inertial_frame import InertialFrame, SensorNoise, solve
 from northbench.estimators.preintegration import preintegrate
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.earth import OMEGA_IE, attitude_from_euler, earth_rate_ned, gravity_ned
@@ -62,7 +62,7 @@ def test_the_first_order_gains_are_the_solutions_own_response(estimate_accel_bia
     error coarse's mean gyro does not have): the gains against finite differences of the solution,
     with the accelerometer bias left out of the model and estimated (then it errs by its prior's pull)."""
     lat, psi = np.radians(55.0), np.radians(-70.0)
-    noise = _Noise(sensor_model("tactical")) if estimate_accel_bias else None
+    noise = SensorNoise(sensor_model("tactical")) if estimate_accel_bias else None
     ref = solve(preintegrate(_static_record(psi, lat), 1.0), lat, 600, noise)
     for kind, step, gain in (("gyro", 1e-7, ref.gyro_bias_gain), ("accel", 1e-3, ref.accel_bias_gain)):
         for i in range(3):
