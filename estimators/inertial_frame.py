@@ -89,26 +89,33 @@ class Solution:
     """The inertial-frame solution on bins 0..K−1 and the linear maps of its errors.
 
     ``C``: C_{b0}^{n0} = C_nb(t0); ``C_end``: C_nb at node K; ``heading0``, ``heading_end``: their
-    headings (rad).
-    ``gyro_bias_gain`` (2, 3): ∂(heading at t0, at node K)/∂(constant body gyro bias); ``accel_bias_gain``
-    likewise for an accelerometer bias; ``arw_gain`` (2, K), ``vrw_gain`` (2, K): per bin, the heading
-    variances per unit noise density² (rad²·s per (rad/√s)², per (m/s/√s)²).
+    headings (rad). The errors are given for rows: 0 the heading at t0, 1 the heading at node K, 2–4 the
+    attitude error φ at node K (navigation frame, C_nb = Exp(φ)·truth). ``gyro_bias_gain`` (5, 3):
+    ∂row/∂(constant body gyro bias); ``accel_bias_gain`` likewise for an accelerometer bias;
+    ``arw_vectors`` (5, K, 3), ``vrw_vectors``: per bin, the row's response to that bin's angle
+    (velocity) random walk per unit density, so that its covariance is Σ_k v_k·v_kᵀ·density².
     """
 
-    def __init__(self, C, C_end, gyro_bias_gain, accel_bias_gain, arw_gain, vrw_gain):
+    def __init__(self, C, C_end, gyro_bias_gain, accel_bias_gain, arw_vectors, vrw_vectors):
         self.C, self.C_end = C, C_end
         self.heading0, self.heading_end = float(heading_from_matrix(C)), float(heading_from_matrix(C_end))
         self.gyro_bias_gain, self.accel_bias_gain = gyro_bias_gain, accel_bias_gain
-        self.arw_gain, self.vrw_gain = arw_gain, vrw_gain
+        self.arw_vectors, self.vrw_vectors = arw_vectors, vrw_vectors
+
+    def covariance(self, noise: SensorNoise) -> np.ndarray:
+        """(5, 5) covariance of the rows under the sensor model."""
+        Sg, Sa = self.gyro_bias_gain, self.accel_bias_gain
+        return (
+            Sg @ np.diag(noise.gyro_bias**2) @ Sg.T
+            + Sa @ np.diag(noise.accel_bias**2) @ Sa.T
+            + noise.arw**2 * np.einsum("rkc,skc->rs", self.arw_vectors, self.arw_vectors)
+            + noise.vrw**2 * np.einsum("rkc,skc->rs", self.vrw_vectors, self.vrw_vectors)
+        )
 
     def sigmas(self, noise: SensorNoise) -> tuple[float, float]:
-        var = (
-            (self.gyro_bias_gain**2) @ noise.gyro_bias**2
-            + (self.accel_bias_gain**2) @ noise.accel_bias**2
-            + noise.arw**2 * self.arw_gain.sum(axis=1)
-            + noise.vrw**2 * self.vrw_gain.sum(axis=1)
-        )
-        return float(np.sqrt(var[0])), float(np.sqrt(var[1]))
+        """1σ of the heading at t0 and at node K."""
+        d = np.sqrt(np.diag(self.covariance(noise))[:2])
+        return float(d[0]), float(d[1])
 
 
 def solve(bins, latitude: float, K: int, noise: SensorNoise | None = None, iterations: int = 4) -> Solution:
@@ -165,13 +172,14 @@ def solve(bins, latitude: float, K: int, noise: SensorNoise | None = None, itera
     h0 = C0 @ heading_jacobian_body(C0)
     hK = D.T @ CK @ heading_jacobian_body(CK)
     gains = []
-    for h, direct in ((h0, False), (hK, True)):
+    rows = [(h0, False), (hK, True)] + [(D.T @ e, True) for e in np.eye(3)]  # heading t0, t_K; φ at t_K
+    for h, direct in rows:
         # δx = A⁻¹ Σ_k w_k J_kᵀ C δb_k for an error δb_k of the body-side integrals: δψ = Σ_k g_k·δb_k
         u = np.linalg.solve(A, np.concatenate([h, np.zeros(int(est.sum()))]))
         gk = w[:, None] * np.einsum("ji,kjr,r->ki", C, J, u)  # (K, 3): g_k = w_k Cᵀ J_k u, in b0
         G = np.cumsum(gk[::-1], axis=0)[::-1]  # Σ_{k ≥ j} g_k
-        # accelerometer noise: δb_k = Σ_{j≤k} B_j ε_j Δt_j / g
-        vrw = dt * np.sum(G**2, axis=1) / g**2
+        # accelerometer noise: δb_k = Σ_{j≤k} B_j ε_j Δt_j / g (B_j turns the isotropic ε_j: left out)
+        vrw = G * (np.sqrt(dt) / g)[:, None]
         # accelerometer bias: unestimated axes corrupt the integrals (δb_k = Q_k ∇); estimated ones
         # err only by the prior's pull, δx = −A⁻¹Λ[0; ∇]
         accel = np.einsum("kji,kj->i", Q, gk)
@@ -182,7 +190,7 @@ def solve(bins, latitude: float, K: int, noise: SensorNoise | None = None, itera
         H[:-1] = np.cumsum(GxF[::-1], axis=0)[::-1][1:]  # Σ_{j > l} G_j × F_j/g
         if direct:  # the heading at t_K also turns with the attitude error of node K itself
             H = H - C.T @ h
-        arw = dt * np.sum(H**2, axis=1)
+        arw = H * np.sqrt(dt)[:, None]
         gyro = -np.einsum("k,kji,kj->i", dt, B, H)
         gains.append((gyro, accel, arw, vrw))
     gyro, accel, arw, vrw = (np.array(x) for x in zip(*gains))

@@ -94,8 +94,8 @@ class _Run:
     def _start(self):
         """Stage 1 on bins 0..Kc−1, and the filter's initial state at node Kc."""
         b, Kc = self.bins, self.Kc
-        # stage 1 without its accelerometer-bias estimate: the filter's initial covariance then holds the
-        # heading's dependence on the bias through the gains, and the tilt it leaves is the bias's
+        # stage 1 without its accelerometer-bias estimate: the filter estimates the bias itself, from the
+        # stage-1 attitude error's first-order dependence on it
         sol = inertial_frame_solve(b, self.lat, Kc)
         self.stage1 = sol
         self.C = sol.C_end.copy()  # nominal C_nb
@@ -103,16 +103,17 @@ class _Run:
         self.v = np.zeros(3)
         self.bg = np.zeros(3)
         self.ba = np.zeros(3)
-        _, s_c = sol.sigmas(self.noise)
-        tilt = float(np.sqrt(np.mean(self.sba[:2] ** 2))) / self.g[2]
+        # the stage-1 attitude error at node Kc and its dependence on the biases it came from (the bias
+        # errors are the biases: the nominal is 0), to first order (inertial_frame.Solution)
         P0 = np.zeros((15, 15))
-        P0[PHI, PHI] = np.diag([tilt**2, tilt**2, s_c**2])
+        P0[PHI, PHI] = sol.covariance(self.noise)[2:5, 2:5]
         P0[DV, DV] = self.R
         P0[BG, BG] = np.diag(self.sbg**2)
         P0[BA, BA] = np.diag(self.sba**2)
-        # the stage-1 heading error is its gains times the biases (the bias errors are the biases: the nominal is 0)
-        P0[2, BG] = P0[BG, 2] = sol.gyro_bias_gain[1] * self.sbg**2
-        P0[2, BA] = P0[BA, 2] = sol.accel_bias_gain[1] * self.sba**2
+        P0[PHI, BG] = sol.gyro_bias_gain[2:5] * self.sbg**2
+        P0[PHI, BA] = sol.accel_bias_gain[2:5] * self.sba**2
+        P0[BG, PHI] = P0[PHI, BG].T
+        P0[BA, PHI] = P0[PHI, BA].T
         P0[CL, :] = P0[PHI, :]
         P0[:, CL] = P0[:, PHI]
         P0[CL, CL] = P0[PHI, PHI]
@@ -128,7 +129,7 @@ class _Run:
         Cbar = self.C @ (b.M[k].T / dt)  # mean attitude over the bin
         # mean specific force over the bin in the navigation frame: the bin-start frame's mean (the
         # preintegrated up), less the navigation frame's own turn over half the bin
-        f_n = self.C @ (b.up[k] * b.specific_force[k] - self.ba)
+        f_n = self.C @ (b.up[k] * b.specific_force[k]) - Cbar @ self.ba  # the bias turns with the body
         f_n = f_n - 0.5 * dt * np.cross(self.omega, f_n)
         w2 = 2.0 * self.omega
         self.v = self.v + (f_n + self.g - np.cross(w2, self.v)) * dt

@@ -60,6 +60,10 @@ def test_until_sigma_stops_the_follower_at_the_first_node_that_reaches_it_throug
     target = float(np.round(sig[np.searchsorted(-sig, -0.6)] + 1e-4, 4))  # σ passes 0.6° somewhere inside the record
     first = float(nodes[np.flatnonzero(sig <= target)[0]])
     assert 20.0 < first < 200.0
+    # the start-up of one command on this machine as loaded now: the producer and the follower each pay it
+    t0 = time.perf_counter()
+    subprocess.run(NB + SIM + ["--duration", "2", "-o", "-"], capture_output=True, env=_env(), check=True)
+    startup = time.perf_counter() - t0
     t0 = time.perf_counter()
     prod = subprocess.Popen(NB + SIM + ["--duration", "240", "-o", "-", "--realtime", "--speed", "40"], stdout=subprocess.PIPE, env=_env())
     fol = subprocess.run(NB + FOLLOW + ["--estimator", "ekf", "--until-sigma", str(target), "--json-lines", "--every", "5"],
@@ -74,7 +78,9 @@ def test_until_sigma_stops_the_follower_at_the_first_node_that_reaches_it_throug
     assert final["heading_sigma_deg"] <= target
     assert all(x["heading_sigma_deg"] > target for x in lines[:-1])  # no earlier update had reached it
     assert len({x["time_s"] for x in lines}) == len(lines)  # each answer once
-    assert wall < 240.0 / 40.0 + 3.0  # it stopped before the producer would have finished
+    # it stopped before the producer would have finished: 6 s of data time at 40×, after both start-ups
+    # (a follower that waited for the end of the stream would take all of it)
+    assert wall < 240.0 / 40.0 + 2.0 * startup + 1.0, (wall, startup)
     assert "Traceback" not in fol.stderr
 
 

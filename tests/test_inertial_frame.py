@@ -18,7 +18,7 @@ from northbench.estimators.inertial_frame import InertialFrame, SensorNoise, sol
 from northbench.estimators.preintegration import preintegrate
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.earth import OMEGA_IE, attitude_from_euler, earth_rate_ned, gravity_ned
-from northbench.scenarios.geometry import wrap_angle
+from northbench.scenarios.geometry import so3_log, wrap_angle
 from northbench.scenarios.record import ImuRecord
 from northbench.scenarios.sensors import sensor_model
 
@@ -71,7 +71,10 @@ def test_the_first_order_gains_are_the_solutions_own_response(estimate_accel_bia
             rec = _static_record(psi, lat, **({"gyro_bias": d} if kind == "gyro" else {"accel_bias": d}))
             sol = solve(preintegrate(rec, 1.0), lat, 600, noise)
             fd = wrap_angle(np.array([sol.heading0 - ref.heading0, sol.heading_end - ref.heading_end])) / step
-            assert np.allclose(fd, gain[:, i], rtol=2e-2, atol=2e-2 * np.abs(gain).max()), (kind, i, fd, gain[:, i])
+            assert np.allclose(fd, gain[:2, i], rtol=2e-2, atol=2e-2 * np.abs(gain[:2]).max()), (kind, i, fd, gain[:2, i])
+            # and the whole attitude error at the end, C_end = Exp(φ)·C_end,ref
+            phi = so3_log(sol.C_end @ ref.C_end.T) / step
+            assert np.allclose(phi, gain[2:, i], rtol=2e-2, atol=2e-2 * np.abs(gain[2:]).max()), (kind, i, phi, gain[2:, i])
 
 
 def test_noise_free_static_record_gives_the_true_heading():
