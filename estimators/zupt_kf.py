@@ -14,8 +14,8 @@ The measurement is the computed velocity itself: the true velocity is zero on av
 ``velocity_sigma`` is its 1σ (a sway's velocity). The filter is filterpy's KalmanFilter. The transition
 and process noise come from Van Loan's method over each bin, with the bin's mean attitude and w_g, w_a
 from the sensor model (ARW, VRW). The estimate is fed back into the nominal attitude, velocity, biases
-and clone after each update. The stage-1 errors set the initial covariance, including the heading's
-correlation with the biases it came from (``inertial_frame.Solution``'s gains).
+and clone after each update. The initial covariance is stage 1's whole first-order attitude
+covariance and the attitude's correlation with both biases (``inertial_frame.Solution``'s gains).
 
 The heading at t0 is the clone, the refined attitude at the start of stage 2, carried back over stage 1
 by the bias-corrected gyros. Its variance adds that stretch's angle random walk and the uncertainty of
