@@ -166,8 +166,8 @@ def solve(bins, latitude: float, K: int, noise: SensorNoise | None = None, itera
     A = np.einsum("k,kri,krj->ij", w, J, J) + np.diag(np.concatenate([np.zeros(3), lam[est]]))
 
     C0 = C
-    CK = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T @ C @ Bn[K]  # C_nb at node K
     D = earth_turn(omega, bins.node_time[K] - bins.node_time[0])[0].T  # n0 → n(t_K)
+    CK = D @ C @ Bn[K]  # C_nb at node K
     # heading sensitivity to a rotation ξ of C in n0: at t0 ψ(Exp(ξ)C), at t_K ψ(D·Exp(ξ)·C·B_K)
     h0 = C0 @ heading_jacobian_body(C0)
     hK = D.T @ CK @ heading_jacobian_body(CK)

@@ -77,7 +77,6 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
             except RuntimeError:  # gtsam's IndeterminateLinearSystemException: raise λ and retry
                 solved = False
             successful = stop = False
-            fidelity = 0.0
             if solved:
                 old_lin = linear.error(gtsam.VectorValues.Zero(delta))
                 lin_change = old_lin - linear.error(delta)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from northbench.scenarios.earth import earth_rate_ned, heading_from_matrix, heading_jacobian_body, normal_gravity
-from northbench.scenarios.geometry import exp1, skew1
+from northbench.scenarios.geometry import exp1, skew1, so3_exp
 from northbench.scenarios.measurement import earth_turn
 
 from . import params as P
@@ -86,6 +86,9 @@ class _Run:
         self.Kc = int(np.clip(np.searchsorted(bins.node_time, bins.node_time[0] + coarse_s - 1e-9), 2, bins.K))
         vs = velocity_sigma if velocity_sigma is not None else VELOCITY_FLOOR * self.Na * np.sqrt(bin_s)
         self.R = max(float(vs), 1e-9) ** 2 * np.eye(3)
+        self.Qc = np.zeros((15, 15))  # white gyro and accelerometer noise, isotropic
+        self.Qc[PHI, PHI] = self.Ng**2 * np.eye(3)
+        self.Qc[DV, DV] = self.Na**2 * np.eye(3)
         self.kf = KalmanFilter(dim_x=15, dim_z=3)
         self.kf.H = np.zeros((3, 15))
         self.kf.H[:, DV] = np.eye(3)
@@ -141,10 +144,7 @@ class _Run:
         # the platform's sway would couple a heading error into velocity that the data do not hold
         F[DV, DV] = -skew1(w2)
         F[DV, BA] = Cbar
-        Qc = np.zeros((15, 15))
-        Qc[PHI, PHI] = self.Ng**2 * np.eye(3)
-        Qc[DV, DV] = self.Na**2 * np.eye(3)
-        self.kf.F, self.kf.Q = _van_loan(F, Qc, dt)
+        self.kf.F, self.kf.Q = _van_loan(F, self.Qc, dt)
         self.kf.predict()
         self.kf.update(self.v, R=self.R)
         x = self.kf.x
@@ -178,7 +178,7 @@ class _Run:
     def _initial(self, P):
         """C_nb(t0) from the clone carried back over stage 1 by the bias-corrected gyros, and its heading σ."""
         b, Kc = self.bins, self.Kc
-        dR = b.dR[:Kc] @ np.array([exp1(J @ (self.bg - b.bias_hat)) for J in b.J[:Kc]])
+        dR = b.dR[:Kc] @ so3_exp(b.J[:Kc] @ (self.bg - b.bias_hat))
         B = prefix_products(dR)  # C_b^{b0} at nodes 0..Kc
         tc = float(b.node_time[Kc] - b.node_time[0])
         D = earth_turn(self.omega, tc)[0]  # n(t_c) → n0

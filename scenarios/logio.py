@@ -57,7 +57,6 @@ __all__ = [
 ]
 
 
-
 def __getattr__(name: str):
     # the writer imports pandas: only when asked for, so that reading a plain CSV does not
     if name == "write_log":
