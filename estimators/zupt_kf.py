@@ -126,24 +126,9 @@ class _Run:
 
     def _step(self, k: int):
         """Propagate the nominal and the filter over bin k, update with the velocity at node k+1, feed back."""
-        b = self.bins
-        dt = float(b.dt[k])
-        dR = b.dR[k] @ exp1(b.J[k] @ (self.bg - b.bias_hat))
-        Cbar = self.C @ (b.M[k].T / dt)  # mean attitude over the bin
-        # mean specific force over the bin in the navigation frame: the bin-start frame's mean (the
-        # preintegrated up), less the navigation frame's own turn over half the bin
-        f_n = self.C @ (b.up[k] * b.specific_force[k]) - Cbar @ self.ba  # the bias turns with the body
-        f_n = f_n - 0.5 * dt * np.cross(self.omega, f_n)
-        w2 = 2.0 * self.omega
-        self.v = self.v + (f_n + self.g - np.cross(w2, self.v)) * dt
-        self.C = earth_turn(self.omega, dt)[0].T @ self.C @ dR
+        self.C, self.v, Cbar, dt = propagate_nominal(self.bins, k, self.C, self.v, self.bg, self.ba, self.omega, self.g)
         F = np.zeros((15, 15))
-        F[PHI, PHI] = -skew1(self.omega)
-        F[PHI, BG] = Cbar
-        F[DV, PHI] = skew1(self.g)  # −f^n×φ with the model's own f^n = −g^n: the measured f^n's noise and
-        # the platform's sway would couple a heading error into velocity that the data do not hold
-        F[DV, DV] = -skew1(w2)
-        F[DV, BA] = Cbar
+        phi_error_model(F, self.omega, self.g, Cbar, PHI, DV, BG, BA)
         self.kf.F, self.kf.Q = _van_loan(F, self.Qc, dt)
         self.kf.predict()
         self.kf.update(self.v, R=self.R)
@@ -177,19 +162,51 @@ class _Run:
 
     def _initial(self, P):
         """C_nb(t0) from the clone carried back over stage 1 by the bias-corrected gyros, and its heading σ."""
-        b, Kc = self.bins, self.Kc
-        dR = b.dR[:Kc] @ so3_exp(b.J[:Kc] @ (self.bg - b.bias_hat))
-        B = prefix_products(dR)  # C_b^{b0} at nodes 0..Kc
-        tc = float(b.node_time[Kc] - b.node_time[0])
-        D = earth_turn(self.omega, tc)[0]  # n(t_c) → n0
-        C0 = D @ self.C_clone @ B[Kc].T
-        # δφ0 = D·φ_c − C0·δθ_c, δθ_c = (Σ_l B_l Δt_l)·δb_g + the stage's angle random walk
-        S = C0 @ np.einsum("kij,k->ij", B[:Kc], b.dt[:Kc])
-        A = np.hstack([D, -S])
-        Pcb = np.block([[P[CL, CL], P[CL, BG]], [P[BG, CL], P[BG, BG]]])
-        h = C0 @ heading_jacobian_body(C0)
-        var = float(h @ (A @ Pcb @ A.T) @ h) + self.Ng**2 * tc * float(h @ h)
-        return C0, float(np.sqrt(var))
+        return carry_back(self.bins, self.Kc, self.omega, self.C_clone, self.bg, P[CL, CL], P[CL, BG], P[BG, BG], self.Ng)
+
+
+def propagate_nominal(bins, k, C, v, bg, ba, omega, g):
+    """The strapdown nominal over bin k on a platform that does not translate: (C_nb, v^n at node k+1,
+    the bin's mean attitude, Δt), with gyro and accelerometer bias estimates bg, ba (body)."""
+    dt = float(bins.dt[k])
+    dR = bins.dR[k] @ exp1(bins.J[k] @ (bg - bins.bias_hat))
+    Cbar = C @ (bins.M[k].T / dt)  # mean attitude over the bin
+    # mean specific force over the bin in the navigation frame: the bin-start frame's mean (the
+    # preintegrated up), less the navigation frame's own turn over half the bin
+    f_n = C @ (bins.up[k] * bins.specific_force[k]) - Cbar @ ba  # the bias turns with the body
+    f_n = f_n - 0.5 * dt * np.cross(omega, f_n)
+    w2 = 2.0 * omega
+    v = v + (f_n + g - np.cross(w2, v)) * dt
+    C = earth_turn(omega, dt)[0].T @ C @ dR
+    return C, v, Cbar, dt
+
+
+def phi_error_model(F, omega, g, Cbar, phi, dv, bg, ba):
+    """Fill F's blocks of the φ-angle error model (module docstring) at the state slices given."""
+    F[phi, phi] = -skew1(omega)
+    F[phi, bg] = Cbar
+    F[dv, phi] = skew1(g)  # −f^n×φ with the model's own f^n = −g^n: the measured f^n's noise and
+    # the platform's sway would couple a heading error into velocity that the data do not hold
+    F[dv, dv] = -skew1(2.0 * omega)
+    F[dv, ba] = Cbar
+
+
+def carry_back(bins, Kc, omega, C_clone, bg, P_cc, P_cb, P_bb, arw):
+    """C_nb(t0) from C_clone (C_nb at node Kc) carried back over bins 0..Kc−1 by the gyros corrected by
+    bg, and its heading σ from the clone's covariance P_cc, its covariance with the gyro-bias error
+    P_cb, that error's P_bb, and the stretch's angle random walk ``arw`` (rad/√s)."""
+    dR = bins.dR[:Kc] @ so3_exp(bins.J[:Kc] @ (bg - bins.bias_hat))
+    B = prefix_products(dR)  # C_b^{b0} at nodes 0..Kc
+    tc = float(bins.node_time[Kc] - bins.node_time[0])
+    D = earth_turn(omega, tc)[0]  # n(t_c) → n0
+    C0 = D @ C_clone @ B[Kc].T
+    # δφ0 = D·φ_c − C0·δθ_c, δθ_c = (Σ_l B_l Δt_l)·δb_g + the stage's angle random walk
+    S = C0 @ np.einsum("kij,k->ij", B[:Kc], bins.dt[:Kc])
+    A = np.hstack([D, -S])
+    Pcb = np.block([[P_cc, P_cb], [P_cb.T, P_bb]])
+    h = C0 @ heading_jacobian_body(C0)
+    var = float(h @ (A @ Pcb @ A.T) @ h) + arw**2 * tc * float(h @ h)
+    return C0, float(np.sqrt(var))
 
 
 def _van_loan(F: np.ndarray, Qc: np.ndarray, dt: float):
