@@ -18,7 +18,7 @@ from northbench.compare.report import render
 from northbench.compare.store import load
 
 ROOT = Path(__file__).resolve().parent.parent
-REPORTS = ["summary", "paper", "baking", "mixed"]
+REPORTS = ["summary", "paper", "baking", "mixed", "field"]
 
 
 def _store_state(results: Path) -> dict:

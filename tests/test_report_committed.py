@@ -13,7 +13,7 @@ from northbench.compare.cli import main
 from northbench.compare.report import ReportError, load_spec, render
 
 ROOT = Path(__file__).resolve().parent.parent
-REPORTS = ["summary", "paper", "baking", "mixed"]
+REPORTS = ["summary", "paper", "baking", "mixed", "field"]
 
 TINY = """
 [report]
