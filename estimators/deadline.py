@@ -1,12 +1,14 @@
 """A deadline for an estimator run: stop with a one-line message instead of running for ever.
 
 ``run_deadline(seconds, what)`` is a context manager that raises :class:`DeadlineExceeded` inside
-its block once ``seconds`` of wall time have passed. It uses ``SIGALRM`` / ``setitimer``, so it can
+its block once the process has spent ``seconds`` of CPU time in it. CPU time, not wall time: on a
+loaded machine a run that waits for a core is not a run that costs too much. It uses ``SIGPROF`` /
+``setitimer(ITIMER_PROF)``, so it can
 interrupt only in the main thread of a process on a POSIX system; anywhere else (a worker thread,
 Windows) it does nothing and the block runs to completion. The exception is raised between Python
 bytecodes, so a single long call into compiled code is interrupted when that call returns.
 
-``expected_seconds(n_samples, duration_s, bin_s)`` is a generous bound on a run's wall time for a
+``expected_seconds(n_samples, duration_s, bin_s)`` is a generous bound on a run's CPU time for a
 record's size, to be passed as the deadline.
 """
 
@@ -34,7 +36,7 @@ class DeadlineExceeded(Exception):
 
 
 def expected_seconds(n_samples: int, duration_s: float, bin_s: float | None = None) -> float:
-    """A generous wall-time bound (s) for one estimator run on a record of ``n_samples`` over
+    """A generous CPU-time bound (s) for one estimator run on a record of ``n_samples`` over
     ``duration_s`` seconds with preintegral bins of ``bin_s`` seconds (None or 0: one step per
     sample, as a filter takes).
 
@@ -52,13 +54,13 @@ def expected_seconds(n_samples: int, duration_s: float, bin_s: float | None = No
 
 
 def _can_interrupt() -> bool:
-    return hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
+    return hasattr(signal, "setitimer") and hasattr(signal, "SIGPROF") and threading.current_thread() is threading.main_thread()
 
 
 @contextlib.contextmanager
 def run_deadline(seconds: float, what: str) -> Iterator[None]:
-    """Raise DeadlineExceeded in the block after ``seconds`` (s) of wall time; ``what`` names the run
-    in the message ("isam2 on log.csv"). Off the main thread (or without SIGALRM) it does nothing.
+    """Raise DeadlineExceeded in the block after ``seconds`` (s) of the process's CPU time; ``what`` names the run
+    in the message ("isam2 on log.csv"). Off the main thread (or without SIGPROF) it does nothing.
     A timer already set by the caller is restored on exit (less the time spent inside)."""
     if not (_can_interrupt() and math.isfinite(seconds) and seconds > 0):
         yield
@@ -66,20 +68,20 @@ def run_deadline(seconds: float, what: str) -> Iterator[None]:
 
     def on_alarm(signum, frame):
         raise DeadlineExceeded(
-            f"{what}: stopped after {seconds:.3g} s, {SAFETY_FACTOR:g}× the time expected for a record of this size; "
+            f"{what}: stopped after {seconds:.3g} s of CPU time, {SAFETY_FACTOR:g}× the time expected for a record of this size; "
             "the record is probably not what it claims (check its time units and rate), or run it with a faster estimator"
         )
 
-    old_handler = signal.signal(signal.SIGALRM, on_alarm)
-    old_delay, old_interval = signal.setitimer(signal.ITIMER_REAL, seconds)
+    old_handler = signal.signal(signal.SIGPROF, on_alarm)
+    old_delay, old_interval = signal.setitimer(signal.ITIMER_PROF, seconds)
     import time
 
-    t0 = time.monotonic()
+    t0 = time.process_time()
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old_handler)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old_handler)
         if old_delay > 0:
-            left = old_delay - (time.monotonic() - t0)
-            signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3), old_interval)
+            left = old_delay - (time.process_time() - t0)
+            signal.setitimer(signal.ITIMER_PROF, max(left, 1e-3), old_interval)

@@ -223,11 +223,17 @@ def test_deadline_stops_a_run():
 def test_deadline_quiet_when_met_and_restores_handler():
     import signal
 
-    before = signal.getsignal(signal.SIGALRM)
+    before = signal.getsignal(signal.SIGPROF)
     with run_deadline(5.0, "quick"):
         x = sum(range(100))
-    assert x == 4950 and signal.getsignal(signal.SIGALRM) is before
-    assert signal.getitimer(signal.ITIMER_REAL)[0] == 0.0
+    assert x == 4950 and signal.getsignal(signal.SIGPROF) is before
+    assert signal.getitimer(signal.ITIMER_PROF)[0] == 0.0
+
+
+def test_deadline_counts_cpu_time_not_waiting():
+    # a run that waits (for a core, for I/O) is not a run that costs too much
+    with run_deadline(0.2, "sleeps"):
+        time.sleep(0.5)
 
 
 def test_deadline_off_the_main_thread_does_nothing():
