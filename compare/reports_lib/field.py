@@ -44,6 +44,7 @@ def render(R):
     pipeline = o.get("pipeline")
     gsum = list(o.get("gaussian_sum", []))
     smoothers = list(o.get("smoothers", []))
+    classical = list(o.get("classical", []))
     ests = R.labels(order[0])
     decl = declarations(R.campaign(order[0]))
     statics = [e for e in ests if "static" in decl[e]["assumes"]]
@@ -171,15 +172,51 @@ def render(R):
             t += f". Two-stage pipeline against the Gaussian-sum filters: {_versus(p, g)}"
         if p is not None and sm is not None:
             t += f"; against the smoothers: {_versus(p, sm)}"
+        c = _best(L, classical)
+        if p is not None and c is not None:
+            t += f"; against the classical coarse methods ({', '.join(classical)}): {_versus(p, c)}"
+        full = end[end["motion"] == cid].set_index("estimator")
+        out = [f"{e} {fmt(full.loc[e, 'nees_initial_mean'])}" for e in ests if e in full.index and not (full.loc[e, "nees_initial_lo"] <= full.loc[e, "nees_initial_mean"] <= full.loc[e, "nees_initial_hi"])]
+        band_txt = f"[{fmt(full['nees_initial_lo'].iloc[0])}, {fmt(full['nees_initial_hi'].iloc[0])}]"
+        t += f". NEES of the initial heading outside its 95% band {band_txt}: " + (", ".join(out) if out else "none")
         early = S[cid][(S[cid]["t_s"] == times[0]) & S[cid]["estimator"].isin([x for x in (pipeline, *gsum, *smoothers) if x])]
         if len(early):
             e0 = early.loc[early["rms_initial_deg"].idxmin()]
             t += f". After {fmt(times[0] / 60)} min the lead is {e0['estimator']}'s ({fmt(e0['rms_initial_deg'])}° against the bound {fmt(e0['bound_initial_deg'])}°)"
         items.append(t + ".")
+    items.insert(0, _overall(end, order, names, pipeline, gsum, smoothers, classical))
     for c in statics:
-        parts = [f"{fmt(end[(end['motion'] == cid) & (end['estimator'] == c)]['rms_initial_deg'].mean())}° on {cid}" for cid in order]
-        items.append(f"{c} assumes a static platform: {', '.join(parts)}; it declares its failure once the platform turns.")
+        parts = []
+        for cid in order:
+            g = frames[cid][(frames[cid]["estimator"] == c) & (frames[cid]["t_s"] == T)]
+            parts.append(f"{fmt(float(np.sqrt(np.mean(g['initial_heading_err_deg'] ** 2))))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {cid}")
+        items.append(f"{c} assumes a static platform: {'; '.join(parts)}. Where its σ is that of a uniform heading (≈ 104°) it is saying that it cannot align there.")
     R.bullets(items)
+
+
+def _overall(end, order, names, pipeline, gsum, smoothers, classical) -> str:
+    """One sentence per group over every motion: the range of its efficiency and where its NEES leaves the band."""
+
+    def eff_range(group):
+        g = end[end["estimator"].isin(group)]
+        if not len(g):
+            return None
+        e = g["efficiency_initial"].to_numpy(float)
+        return f"efficiency {fmt(np.nanmin(e))}–{fmt(np.nanmax(e))}"
+
+    def nees_out(group):
+        g = end[end["estimator"].isin(group)]
+        bad = g[(g["nees_initial_mean"] < g["nees_initial_lo"]) | (g["nees_initial_mean"] > g["nees_initial_hi"])]
+        if not len(bad):
+            return "NEES inside its band on every motion"
+        return "NEES outside its band on " + ", ".join(sorted({names.get(m, m) for m in bad["motion"]})) + f" ({fmt(bad['nees_initial_mean'].min())}–{fmt(bad['nees_initial_mean'].max())})"
+
+    parts = []
+    for label, group in (("the two-stage pipeline", [pipeline] if pipeline else []), ("the smoothers", smoothers), ("the Gaussian-sum filters", gsum), ("the classical coarse methods", classical)):
+        r = eff_range(group)
+        if r:
+            parts.append(f"{label} ({', '.join(group)}): {r}, {nees_out(group)}")
+    return f"**Over the {len(order)} motions** after {fmt(float(end['t_s'].max()) / 60)} min: " + "; ".join(parts) + "."
 
 
 def _motion_text(s, ests, statics, times, name) -> str:
