@@ -1,10 +1,11 @@
 """``baking``: single-linearisation filters started off the true heading (the disease), the remedies on the same
-records, the smoothers, and a baking index per estimator and error.
+records, the unaided estimators, and a baking index per estimator and error.
 
 The renderer knows no estimator by name. It reads from the spec's options a list of ``lines`` (label
 prefix, legend, group "disease"/"remedy", the label of the line's reference run, optional
-``overconfident``, ``color``, ``style``); the campaign labels are "<prefix> e=<error>". Smoothers are
-the rows whose ``estimator_family`` is "smoother" (no aid: the same at every error).
+``overconfident``, ``color``, ``style``); the campaign labels are "<prefix> e=<error>". The unaided
+estimators are the other labels that are given no aid (the smoothers and the two-stage pipeline: the
+same at every error), drawn with their family.
 
 The baking index and its paired bootstrap interval are computed in ``baking_index``; the figures'
 prose is written in ``baking_text``. This module draws the figures and tables.
@@ -73,7 +74,9 @@ def render(R):
     labels = R.labels("aiding")
     lines = _lines(R, labels)
     fam = df.groupby("estimator")["estimator_family"].first()
-    smoothers = [lab for lab in labels if fam.get(lab) == "smoother"]
+    aid = df.groupby("estimator")["aid_distribution"].first()
+    in_lines = {lab for ln in lines for lab in ln["labels"].values()} | {ln["reference"] for ln in lines}
+    smoothers = [lab for lab in labels if lab not in in_lines and (pd.isna(aid.get(lab)) or aid.get(lab) in ("", "none"))]
     disease = [ln for ln in lines if ln["group"] == "disease"]
     remedies = [ln for ln in lines if ln["group"] == "remedy"]
     s = stats(df, ["estimator"]).sort_values(["estimator", "t_s"]).reset_index(drop=True)
@@ -82,7 +85,7 @@ def render(R):
     errors = sorted({float(e) for ln in lines for e in ln["labels"]})
     ref0 = lines[0]["reference"] if lines else None
     over = float(o.get("overconfidence", 5))
-    tab = baking_table(df, lines, smoothers, ref0 if ref0 in labels else None, T)
+    tab = baking_table(df, lines, smoothers, ref0 if ref0 in labels else None, T, fam.to_dict())
     crlb_end = float(s[s["t_s"] == T]["crlb_initial_deg"].mean())
     R.notes.append(
         "What changed: the report now runs filters with a single linearisation (heading_hypotheses = 1) across initial-heading errors ±e, e = "
@@ -108,9 +111,9 @@ def render(R):
                 if not ln.get("faint"):
                     band(a, g["error_deg"], g["baking_lo"], g["baking_hi"], ln["color"], 0.12)
         for i, name in enumerate(smoothers):
-            r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
+            r = tab[(tab["group"] == "unaided") & (tab["line"] == name)]
             if len(r):
-                a.axhline(r.iloc[0]["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} (smoother, no aid)" if k == 1 else None)
+                a.axhline(r.iloc[0]["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} ({fam.get(name)}, no aid)" if k == 1 else None)
         a.axhline(1.0, color="k", lw=0.8)
         a.set_xlabel("initial heading error e (deg; the filter starts ±e off the truth)")
         a.set_yscale("log")
@@ -133,22 +136,22 @@ def render(R):
         fails.append((ln, e_bake, e_fail, worst, prior))
     txt = (
         f"Baking index: the RMS error of the initial heading after {fmt(T / 60)} min divided by the RMS of the same filter started close to the truth ({o.get('reference_note', 'the reference run')}), "
-        f"on the same {runs} records (a paired bootstrap gives the band). 1 means the start left no trace; the smoothers (no aid) are drawn against the plain EKF's reference. "
+        f"on the same {runs} records (a paired bootstrap gives the band). 1 means the start left no trace; the unaided estimators (no aid) are drawn against the plain EKF's reference. "
         f"A line bakes measurably where the lower end of its interval exceeds {fmt(BAKES)}× what a linear filter would keep from the same prior (I_p/(I_p + I_d) of the offset: 1 for an honest prior, "
         f"more for an overconfident one); it fails where fewer than {pct(CONVERGED)} of runs end within 3σ and 1° of the truth. "
         + " ".join(_fail_text(ln, eb, ef, w, pr, errors) for ln, eb, ef, w, pr in fails)
     )
     R.figure(fig, "baking_index", "Fig. 1 — Baking index against the initial heading error, one line per estimator", txt)
-    grid = tab[tab["group"] != "smoother"].copy()
+    grid = tab[tab["group"] != "unaided"].copy()
     grid["cell"] = [f"{fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]" for _, r in grid.iterrows()]
     order = [ln["prefix"] for ln in lines]
     piv = grid.pivot_table(index="line", columns="error_deg", values="cell", aggfunc="first").reindex([x for x in order if x in set(grid["line"])])
     piv.columns = [f"±{fmt_e(c)}°" for c in piv.columns]
     piv.insert(0, "estimator", [next(ln["legend"] for ln in lines if ln["prefix"] == x) for x in piv.index])
-    sm = tab[tab["group"] == "smoother"]
+    sm = tab[tab["group"] == "unaided"]
     for _, r in sm.iterrows():
         piv.loc[r["line"]] = [r["legend"]] + [f"{fmt(r['baking_index'])} [{fmt(r['baking_lo'])}, {fmt(r['baking_hi'])}]"] * (piv.shape[1] - 1)
-    R.table(piv.reset_index(drop=True), "baking_index_grid", f"Table 1 — baking index [95% paired bootstrap interval] per estimator and error at {fmt(T / 60)} min ({runs} runs per point; the smoothers take no aid, so one value)", "", inline=True)
+    R.table(piv.reset_index(drop=True), "baking_index_grid", f"Table 1 — baking index [95% paired bootstrap interval] per estimator and error at {fmt(T / 60)} min ({runs} runs per point; the unaided estimators take no aid, so one value)", "", inline=True)
     R.table(tab, "baking_index", "Table 2 — the same, with the RMS, its reference, the fraction converged, NEES and the index a linear filter would show from the prior alone", "", inline=False)
 
     # --- the disease ----------------------------------------------------------------------------------

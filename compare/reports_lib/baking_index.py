@@ -48,8 +48,8 @@ def linear_prior_index(e_deg, sigma_deg, crlb_deg, ref_rms_deg):
     return float(np.sqrt(pull**2 + ref_rms_deg**2) / ref_rms_deg), float(pull)
 
 
-def baking_table(df, lines, smoothers, smoother_ref, T):
-    """One row per (line, error) and per smoother: the end RMS, the reference's, the baking index and its interval,
+def baking_table(df, lines, smoothers, smoother_ref, T, families=None):
+    """One row per (line, error) and per unaided estimator (``smoothers``, of ``families`` label → family): the end RMS, the reference's, the baking index and its interval,
     and the index the prior alone would give a linear filter (``linear_prior_index``)."""
     rows = []
     refs = {}
@@ -79,7 +79,7 @@ def baking_table(df, lines, smoothers, smoother_ref, T):
                 continue
             r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
             g = df[(df["estimator"] == name) & (df["t_s"] == T)]
-            rows.append({"line": name, "legend": f"{name} (smoother, no aid)", "group": "smoother", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "declared_sigma_deg": np.nan, "linear_prior_index": 1.0, "linear_prior_pull_deg": 0.0, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+            rows.append({"line": name, "legend": f"{name} ({(families or {}).get(name, 'smoother')}, no aid)", "group": "unaided", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "declared_sigma_deg": np.nan, "linear_prior_index": 1.0, "linear_prior_pull_deg": 0.0, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
     return pd.DataFrame(rows)
 
 

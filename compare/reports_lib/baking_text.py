@@ -81,7 +81,7 @@ def _time_text(s, disease, smoothers, panels, T):
     for name in smoothers:
         g = s[s["estimator"] == name]
         sm.append(f"{name} {fmt(g['rms_initial_deg'].iloc[0])}° → {fmt(g['rms_initial_deg'].iloc[-1])}° (NEES {fmt(g['nees_initial_mean'].iloc[-1])})")
-    return "RMS and mean NEES of the initial heading from the first evaluation to the end. " + ". ".join(parts) + ". Smoothers (no aid): " + "; ".join(sm) + "."
+    return "RMS and mean NEES of the initial heading from the first evaluation to the end. " + ". ".join(parts) + ". Unaided (no aid): " + "; ".join(sm) + "."
 
 
 def _end_text(tab, disease, errors, T):
@@ -106,7 +106,7 @@ def _remedy_text(tab, plain, remedies, smoothers, s, big, T, df=None, smoother_w
             if r is not None:
                 seg.append(f"{ln['legend']} {fmt(r['rms_end_deg'])}° (index {_bi(r)}, {pct(r['converged_end_frac'])} converged, NEES {fmt(r['nees_end_mean'])})")
         for name in smoothers:
-            r = tab[(tab["group"] == "smoother") & (tab["line"] == name)]
+            r = tab[(tab["group"] == "unaided") & (tab["line"] == name)]
             if len(r):
                 seg.append(f"{name} {fmt(r.iloc[0]['rms_end_deg'])}° (index {_bi(r.iloc[0])})")
         out.append(f"From ±{fmt_e(e)}°: " + "; ".join(seg) + ".")
