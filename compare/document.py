@@ -132,7 +132,7 @@ class Report:
         """Save a matplotlib Figure as ``slug.png`` with its title and the text below it."""
         name = f"{slug}.png"
         path = self.out / name
-        fig.savefig(path, dpi=int(self.options.get("dpi", 100)), bbox_inches="tight")
+        fig.savefig(path, dpi=int(self.options.get("dpi", 100)))  # the figures lay themselves out (constrained): one draw
         self.files.append(name)
         self.blocks.append(Block("figure", {"file": name, "title": title, "text": text}))
 

@@ -68,9 +68,10 @@ def test_constant_biases_settle_at_the_loops_closed_form(compass_period):
     eps_n = np.radians(np.array([0.01, 0.02, -0.3]) / 3600.0)  # rad/s, NED
     nabla_n = np.array([2e-3, -1e-3, 0.0])  # m/s²
     level = 100.0
-    rec = _static_record(psi, lat, gyro_bias=C_nb.T @ eps_n, accel_bias=C_nb.T @ nabla_n, duration=3600.0)
-    est = CompassLoop(level_period_s=level, compass_period_s=compass_period)
-    e = est.align(rec, lat, sensor_model("tactical"), [3600.0])
+    # 40 min at 10 Hz in 2-s steps: the slowest pole (ζω_c at 900 s) has decayed to 1e-5 by the end
+    rec = _static_record(psi, lat, gyro_bias=C_nb.T @ eps_n, accel_bias=C_nb.T @ nabla_n, duration=2400.0, rate=10.0)
+    est = CompassLoop(bin_s=2.0, level_period_s=level, compass_period_s=compass_period)
+    e = est.align(rec, lat, sensor_model("tactical"), [2400.0])
     expected = _settled_heading_error(lat, eps_n, nabla_n, level, compass_period, est.damping)
     # the vertical bias's term is the loop's own: it changes with the compass period
     gyrocompass = -eps_n[1] / (OMEGA_IE * np.cos(lat))
@@ -84,7 +85,8 @@ def test_a_large_east_bias_settles_where_the_computed_north_sees_no_east_rate():
     lat, psi = np.radians(40.0), np.radians(20.0)
     C_nb = attitude_from_euler(0.0, 0.0, psi).as_matrix().reshape(3, 3)
     eps_n = np.radians(np.array([0.0, 3.0, 0.0]) / 3600.0)
-    e = CompassLoop().align(_static_record(psi, lat, gyro_bias=C_nb.T @ eps_n, duration=3600.0), lat, sensor_model("tactical"), [3600.0])
+    rec = _static_record(psi, lat, gyro_bias=C_nb.T @ eps_n, duration=2400.0, rate=10.0)
+    e = CompassLoop(bin_s=2.0).align(rec, lat, sensor_model("tactical"), [2400.0])
     expected = np.arctan(-eps_n[1] / (OMEGA_IE * np.cos(lat)))
     assert abs(wrap_angle(e.heading[-1] - psi) - expected) < 1e-4 * abs(expected)
 

@@ -128,7 +128,7 @@ def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
 
 def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     p = tmp_path / "tiny.toml"
-    p.write_text(TINY.format(runs=30))
+    p.write_text(TINY.format(runs=8))
     out = tmp_path / "res"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "northbench", "run", str(p), "--executor", "serial", "--results", str(out)],

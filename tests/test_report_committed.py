@@ -143,25 +143,27 @@ def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reprod
     from northbench.compare.report import ReportError, render
     from northbench.compare.store import read_committed, write_compacted
 
-    out = tmp_path / "summary-test"
-    first = render("summary", size="test", executor="serial", results=tmp_path / "a", out=out)
+    spec = tmp_path / "tiny.toml"  # the mechanism, on a spec small enough to be recomputed twice
+    spec.write_text(TINY)
+    out = tmp_path / "tiny-out"
+    first = render(str(spec), executor="serial", results=tmp_path / "a", out=out)
     assert sum(c.computed for c in first.campaigns) > 0
     runs = sorted((out / "runs").glob("*.parquet"))
     assert len(runs) == 3
     detail = (out / "detail.csv").read_text()
     # a fresh clone: no results store at all, only the committed runs
-    second = render("summary", size="test", executor="serial", results=tmp_path / "empty", out=out)
+    second = render(str(spec), executor="serial", results=tmp_path / "empty", out=out)
     assert all(c.computed == 0 and c.committed == c.planned for c in second.campaigns)
     assert (out / "detail.csv").read_text() == detail  # the same rows, timings included: the same tables
     # --recompute: computed again from nothing, checked bit-for-bit against the committed rows
-    third = render("summary", size="test", executor="serial", results=tmp_path / "c", out=out, recompute=True)
+    third = render(str(spec), executor="serial", results=tmp_path / "c", out=out, recompute=True)
     assert all(c.computed == c.planned for c in third.campaigns)
     # a committed row that the code does not reproduce is reported and the report is kept
     df = read_committed(runs[0])
     df.loc[0, "heading_est_deg"] += 1e-9
     write_compacted(df, runs[0])
     with pytest.raises(ReportError, match="not reproduced"):
-        render("summary", size="test", executor="serial", results=tmp_path / "d", out=out, recompute=True)
+        render(str(spec), executor="serial", results=tmp_path / "d", out=out, recompute=True)
 
 
 def _committed_reports():
