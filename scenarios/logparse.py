@@ -67,6 +67,9 @@ def _plain_csv(path, data: bytes | None) -> tuple[list[str], np.ndarray] | None:
     body = raw[nl + 1 :] if raw.endswith(b"\n") else raw[nl + 1 :] + b"\n"
     if len(body) < 2:
         return None
+    fast = _numbers_only(body, len(names))
+    if fast is not None:
+        return names, fast
     starts, ends, fields, blank = _lines(body)
     if blank.all() or np.any(fields[~blank] != len(names)):
         return None
@@ -76,6 +79,23 @@ def _plain_csv(path, data: bytes | None) -> tuple[list[str], np.ndarray] | None:
     except (ValueError, UnicodeError):
         return None
     return None if bad_row is not None else (names, values)
+
+
+def _numbers_only(body: bytes, ncols: int) -> np.ndarray | None:
+    """The rows of a CSV body that holds nothing but numbers in every field (no empty field, no NA
+    spelling, no '_'), by numpy's C reader; None for anything else. Its conversion is correctly
+    rounded, as pandas' is."""
+    if b"_" in body or b",," in body or b",\n" in body or b"\n," in body or body.startswith(b","):
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty input is a warning in numpy: not this path
+            v = np.loadtxt(io.BytesIO(body), delimiter=",", comments=None, dtype=np.float64, ndmin=2, encoding="latin-1")
+    except (ValueError, UserWarning):
+        return None
+    if v.ndim != 2 or v.shape[1] != ncols or v.shape[0] == 0:
+        return None
+    return v
 
 
 def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], Callable, int]:

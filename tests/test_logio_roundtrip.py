@@ -285,9 +285,16 @@ PLAIN_TEXTS = {
     "empty axis column": _HEAD + "\n0,1,,3,4,5,6\n0.01,1,,3,4,5,6\n0.02,1,,3,4,5,6\n",
     "NaN spellings": _HEAD + "\n0,1,NaN,3,4,5,6\n0.01,1,nan,3,4,5,6\n0.02,1,NA,3,4,5,6\n",
     "CRLF, blank lines, spaces": _HEAD.replace(",", " , ") + "\r\n0, 1 ,2,3,4,5,6\r\n\r\n0.01,1,2,3,4,5,6\r\n   \n0.02,1,2,3,4,5,6",
+    "CRLF and an empty line": _HEAD + "\r\n0,1,2,3,4,5,6\r\n\r\n0.01, 1 ,2,3,4,5,6\r\n0.02,1,2,3,4,5,6",
     "extra column": _HEAD + ",temperature\n0,1,2,3,4,5,6,20.5\n0.01,1,2,3,4,5,6,20.5\n",
     "underscore": _HEAD + "\n0,1_0,2,3,4,5,6\n0.01,1,2,3,4,5,6\n",
+    # 17 significant digits over 600 decades: where a correctly rounded conversion has its hard cases
+    "hard digits": _HEAD + "\n" + "\n".join(
+        ",".join(f"{v:.17g}" for v in np.random.default_rng(k).standard_normal(7) * 10.0 ** np.random.default_rng(k + 99).integers(-300, 300, 7))
+        for k in range(200)
+    ) + "\n",
 }
+NUMBERS_ONLY = {"shortest reprs", "exponents and signs", "CRLF and an empty line", "extra column", "hard digits"}
 
 
 @pytest.mark.parametrize("name", sorted(PLAIN_TEXTS))
@@ -312,6 +319,15 @@ def test_numpys_path_reads_what_pandas_reads(tmp_path, monkeypatch, name):
             assert same_bits(a, b), c
     declined = logparse._plain_csv(str(path), None) is None
     assert declined == (name == "underscore")  # pandas refuses 1_0; numpy's path leaves it to pandas
+    # numbers in every field: numpy's C reader (the rest: numpy's field reader), the same bits either way
+    raw = PLAIN_TEXTS[name].encode()
+    body = raw[raw.index(b"\n") + 1 :]
+    fast = logparse._numbers_only(body if body.endswith(b"\n") else body + b"\n", len(names))
+    assert (fast is not None) == (name in NUMBERS_ONLY), name
+    if fast is not None:
+        for j, c in enumerate(names):
+            if c in COLUMNS:
+                assert same_bits(fast[:, j], logparse._to_float(get_pd(c))[0]), c
 
 
 def test_reading_a_plain_csv_imports_no_pandas(tmp_path, rec):
