@@ -38,7 +38,7 @@ from .base import Estimate, EstimateBuilder, Estimator, Problem, UnsupportedInpu
 from .inertial_frame import SensorNoise
 from .inertial_frame import solve as inertial_frame_solve
 from .preintegration import preintegrate
-from .zupt_kf import _van_loan, carry_back, phi_error_model, propagate_nominal
+from .zupt_kf import _van_loan, carry_back, phi_error_model, propagate_nominal, stage1_answer, stage1_prior
 
 PHI, DV, BG, BA, Z, PSI = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15), slice(15, 18)
 N_STATE = 18
@@ -157,15 +157,8 @@ class _Loop:
         self.C = sol.C_end.copy()
         self.v, self.z = np.zeros(3), np.zeros(3)
         self.B = np.eye(3)  # C_b(node Kc)^b(node k) by the raw gyros: the open-loop carry-back
-        P0 = np.zeros((N_STATE, N_STATE))
-        P0[PHI, PHI] = sol.covariance(n)[2:5, 2:5]
-        P0[BG, BG] = np.diag(n.gyro_bias**2)
-        P0[BA, BA] = np.diag(n.accel_bias**2)
-        P0[PHI, BG] = sol.gyro_bias_gain[2:5] * n.gyro_bias**2
-        P0[PHI, BA] = sol.accel_bias_gain[2:5] * n.accel_bias**2
-        P0[BG, PHI] = P0[PHI, BG].T
-        P0[BA, PHI] = P0[PHI, BA].T
-        self.P = P0
+        self.P = np.zeros((N_STATE, N_STATE))
+        stage1_prior(self.P, sol, n, PHI, BG, BA)
         self.k = self.Kc
 
     def _step(self, k: int):
@@ -190,12 +183,8 @@ class _Loop:
     def answer(self, K: int):
         """(heading, σ, initial heading, σ, gyro bias, σ) at node K."""
         b, n = self.bins, self.noise
-        if K < 2:
-            return 0.0, np.inf, 0.0, np.inf, np.zeros(3), n.gyro_bias
-        if K <= self.Kc:  # still in stage 1
-            sol = inertial_frame_solve(b, self.lat, K, n)
-            s0, sK = sol.sigmas(n)
-            return sol.heading_end, sK, sol.heading0, s0, np.zeros(3), n.gyro_bias
+        if K <= self.Kc:
+            return stage1_answer(b, self.lat, K, n)
         if self.k is None:
             self._start()
         while self.k < K:

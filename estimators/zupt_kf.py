@@ -106,17 +106,9 @@ class _Run:
         self.v = np.zeros(3)
         self.bg = np.zeros(3)
         self.ba = np.zeros(3)
-        # the stage-1 attitude error at node Kc and its dependence on the biases it came from (the bias
-        # errors are the biases: the nominal is 0), to first order (inertial_frame.Solution)
         P0 = np.zeros((15, 15))
-        P0[PHI, PHI] = sol.covariance(self.noise)[2:5, 2:5]
+        stage1_prior(P0, sol, self.noise, PHI, BG, BA)
         P0[DV, DV] = self.R
-        P0[BG, BG] = np.diag(self.sbg**2)
-        P0[BA, BA] = np.diag(self.sba**2)
-        P0[PHI, BG] = sol.gyro_bias_gain[2:5] * self.sbg**2
-        P0[PHI, BA] = sol.accel_bias_gain[2:5] * self.sba**2
-        P0[BG, PHI] = P0[PHI, BG].T
-        P0[BA, PHI] = P0[PHI, BA].T
         P0[CL, :] = P0[PHI, :]
         P0[:, CL] = P0[:, PHI]
         P0[CL, CL] = P0[PHI, PHI]
@@ -142,13 +134,8 @@ class _Run:
 
     def answer(self, K: int):
         """(heading, σ, initial heading, σ, gyro bias, σ) at node K."""
-        b = self.bins
-        if K < 2:
-            return 0.0, np.inf, 0.0, np.inf, np.zeros(3), self.sbg
-        if K <= self.Kc:  # still in stage 1
-            sol = inertial_frame_solve(b, self.lat, K, self.noise)
-            s0, sK = sol.sigmas(self.noise)
-            return sol.heading_end, sK, sol.heading0, s0, np.zeros(3), self.sbg
+        if K <= self.Kc:
+            return stage1_answer(self.bins, self.lat, K, self.noise)
         if self.k is None:
             self._start()
         while self.k < K:
@@ -163,6 +150,28 @@ class _Run:
     def _initial(self, P):
         """C_nb(t0) from the clone carried back over stage 1 by the bias-corrected gyros, and its heading σ."""
         return carry_back(self.bins, self.Kc, self.omega, self.C_clone, self.bg, P[CL, CL], P[CL, BG], P[BG, BG], self.Ng)
+
+
+def stage1_prior(P, sol, noise, phi, bg, ba):
+    """Fill P's blocks at the state slices given with the stage-1 attitude error at its last node and its
+    dependence on the biases it came from, to first order (inertial_frame.Solution). The bias errors
+    are the biases: their nominal is 0."""
+    P[phi, phi] = sol.covariance(noise)[2:5, 2:5]
+    P[bg, bg] = np.diag(noise.gyro_bias**2)
+    P[ba, ba] = np.diag(noise.accel_bias**2)
+    P[phi, bg] = sol.gyro_bias_gain[2:5] * noise.gyro_bias**2
+    P[phi, ba] = sol.accel_bias_gain[2:5] * noise.accel_bias**2
+    P[bg, phi] = P[phi, bg].T
+    P[ba, phi] = P[phi, ba].T
+
+
+def stage1_answer(bins, lat, K, noise):
+    """(heading, σ, initial heading, σ, gyro bias, σ) at node K while still in stage 1 (inertial-frame)."""
+    if K < 2:
+        return 0.0, np.inf, 0.0, np.inf, np.zeros(3), noise.gyro_bias
+    sol = inertial_frame_solve(bins, lat, K, noise)
+    s0, sK = sol.sigmas(noise)
+    return sol.heading_end, sK, sol.heading0, s0, np.zeros(3), noise.gyro_bias
 
 
 def propagate_nominal(bins, k, C, v, bg, ba, omega, g):
