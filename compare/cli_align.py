@@ -164,12 +164,13 @@ def result_document(a, name: str, est, last: dict, sensor, model_err: float, sta
 def print_text(source: str, res: dict) -> None:
     """The answer of ``align`` for a person."""
     b = ", ".join(f"{x:.4g}" for x in res["gyro_bias_deg_h"])
+    bs = ", ".join("n/a" if x is None else f"{x:.3g}" for x in res["gyro_bias_sigma_deg_h"])
     sig = res["heading_sigma_deg"] if res["heading_sigma_deg"] is not None else float("inf")
     sig0 = res["initial_heading_sigma_deg"] if res["initial_heading_sigma_deg"] is not None else float("inf")
     print(f"{source}: {res['estimator']}, t = {res['time_s']:.6g} s")
     print(f"  heading          {res['heading_deg']:9.4f} deg  (1-sigma {sig:.4g} deg)")
     print(f"  initial heading  {res['initial_heading_deg']:9.4f} deg  (1-sigma {sig0:.4g} deg)")
-    print(f"  gyro bias        [{b}] deg/h")
+    print(f"  gyro bias        [{b}] deg/h  (1-sigma [{bs}])")
     print(f"  {res['message']}", flush=True)
 
 
