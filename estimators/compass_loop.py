@@ -10,9 +10,9 @@ do (Ĉ ← Exp(−u·Δt)·Ĉ, navigation frame NED, φ: Ĉ = Exp(φ)·C_nb):
 - **compass, north channel** (third order): v̇_N = −g·φ_E − k₁v_N, φ̇_E = Ω_N·φ_D − u_E, u_E = −K₂·v_N,
   u_D = K₄·v_N: s³ + k₁s² + gK₂s − gΩ_N K₄ = (s + ω_c)(s² + 2ζω_c s + ω_c²), so K₄ = −ω_c³/(gΩ_N).
 
-ω = 2π / period. Their settled error on a static base is the loops' closed form: the tilts −∇/g, the
-heading −ε_E/(Ω cos L) less K₂/K₄·ε_D/(Ω cos L) (the proportional compass loop's own term), with
-ε, ∇ the gyro and accelerometer biases in the navigation frame. Defaults from the sensor model: the
+ω = 2π / period. Their settled error on a static base is the loops' closed form, with ε, ∇ the gyro
+and accelerometer biases in the navigation frame: the tilts φ_N = −∇_E/g, φ_E = ∇_N/g, and the heading
+φ_D = −(ε_E + (K₂/K₄)·ε_D)/(Ω cos L) − tan L·φ_N (the ε_D term is the proportional compass loop's own). Defaults from the sensor model: the
 levelling period is 2π/ω_l with ω_l = g·ARW/VRW, where the accelerometer's velocity random walk and the
 gyro's angle random walk weigh the same in the tilt; the compass period is three levelling periods,
 so that the levelling settles within each compass cycle.
