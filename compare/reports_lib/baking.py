@@ -76,7 +76,7 @@ def render(R):
     fam = df.groupby("estimator")["estimator_family"].first()
     aid = df.groupby("estimator")["aid_distribution"].first()
     in_lines = {lab for ln in lines for lab in ln["labels"].values()} | {ln["reference"] for ln in lines}
-    smoothers = [lab for lab in labels if lab not in in_lines and (pd.isna(aid.get(lab)) or aid.get(lab) in ("", "none"))]
+    unaided = [lab for lab in labels if lab not in in_lines and (pd.isna(aid.get(lab)) or aid.get(lab) in ("", "none"))]
     disease = [ln for ln in lines if ln["group"] == "disease"]
     remedies = [ln for ln in lines if ln["group"] == "remedy"]
     s = stats(df, ["estimator"]).sort_values(["estimator", "t_s"]).reset_index(drop=True)
@@ -85,7 +85,7 @@ def render(R):
     errors = sorted({float(e) for ln in lines for e in ln["labels"]})
     ref0 = lines[0]["reference"] if lines else None
     over = float(o.get("overconfidence", 5))
-    tab = baking_table(df, lines, smoothers, ref0 if ref0 in labels else None, T, fam.to_dict())
+    tab = baking_table(df, lines, unaided, ref0 if ref0 in labels else None, T, fam.to_dict())
     crlb_end = float(s[s["t_s"] == T]["crlb_initial_deg"].mean())
     R.notes.append(
         "What changed: the report now runs filters with a single linearisation (heading_hypotheses = 1) across initial-heading errors ±e, e = "
@@ -110,7 +110,7 @@ def render(R):
                 a.plot(g["error_deg"], g["baking_index"], marker="o", ms=4, ls=ln["style"], color=ln["color"], alpha=al, label=None if ln.get("faint") else ln["legend"])
                 if not ln.get("faint"):
                     band(a, g["error_deg"], g["baking_lo"], g["baking_hi"], ln["color"], 0.12)
-        for i, name in enumerate(smoothers):
+        for i, name in enumerate(unaided):
             r = tab[(tab["group"] == "unaided") & (tab["line"] == name)]
             if len(r):
                 a.axhline(r.iloc[0]["baking_index"], color=_smc(R, i), ls="-.", lw=1.2, label=f"{name} ({fam.get(name)}, no aid)" if k == 1 else None)
@@ -177,7 +177,7 @@ def render(R):
                 g = s[s["estimator"] == ref]
                 if len(g):
                     a.plot(minutes(g["t_s"]), g[col], ":", color="0.35", lw=1.2, label="started at the truth" if ref == disease[0]["reference"] else None)
-            for i, name in enumerate(smoothers):
+            for i, name in enumerate(unaided):
                 g = s[s["estimator"] == name]
                 a.plot(minutes(g["t_s"]), g[col], "s-", ms=2, lw=0.9, color=_smc(R, i), label=f"{name} (no aid)")
             if row == 0:
@@ -193,7 +193,7 @@ def render(R):
     ax[1, 0].set_ylabel("mean NEES (initial heading)")
     h, lab = _handles(ax)
     fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=4)
-    txt = _time_text(s, disease, smoothers, panels, T) + (" " + o["disease_why"] if o.get("disease_why") else "")
+    txt = _time_text(s, disease, unaided, panels, T) + (" " + o["disease_why"] if o.get("disease_why") else "")
     R.figure(fig, "disease_vs_time", "Fig. 2 — Single-linearisation filters over time: RMS (top) and mean NEES (bottom), honest (solid) and overconfident (dashed) priors", txt)
 
     fig, ax = figure(1, 3, w=4.0, h=3.6)
@@ -209,7 +209,7 @@ def render(R):
                 continue
             y = [end.loc[lab, col] for lab, q in zip(labs, ok) if q]
             a.plot(x, y, marker="o", ms=3, ls=ln["style"], color=ln["color"], label=ln["legend"] if k == 0 else None)
-        for i, name in enumerate(smoothers):
+        for i, name in enumerate(unaided):
             if name in end.index:
                 a.axhline(end.loc[name, col], color=_smc(R, i), ls="-.", lw=1, label=f"{name} (no aid)" if k == 0 else None)
         if col == "rms_initial_deg":
@@ -247,7 +247,7 @@ def render(R):
             if len(g):
                 a.plot(minutes(g["t_s"]), g["rms_initial_deg"], marker="o", ms=3, ls=ln["style"], color=ln["color"], label=ln["legend"])
                 band(a, minutes(g["t_s"]), g["rms_initial_lo"], g["rms_initial_hi"], ln["color"], 0.08)
-        for i, name in enumerate(smoothers):
+        for i, name in enumerate(unaided):
             g = s[s["estimator"] == name]
             a.plot(minutes(g["t_s"]), g["rms_initial_deg"], "s-", ms=2, color=_smc(R, i), label=f"{name} (no aid)")
         b = s.groupby("t_s")["crlb_initial_deg"].mean()
@@ -260,7 +260,7 @@ def render(R):
     ax[0, 0].set_ylabel("RMS initial-heading error (deg)")
     h, lab = _handles(ax)
     fig.legend(h, lab, fontsize=7, loc="outside lower center", ncol=3)
-    R.figure(fig, "remedies_vs_time", "Fig. 4 — The remedies over time at the errors where the plain filter bakes", _remedy_text(tab, plain, remedies, smoothers, s, big, T, df, o.get("smoother_why", "")))
+    R.figure(fig, "remedies_vs_time", "Fig. 4 — The remedies over time at the errors where the plain filter bakes", _remedy_text(tab, plain, remedies, unaided, s, big, T, df, o.get("smoother_why", "")))
 
     # --- process noise: gain and cost -------------------------------------------------------------------
     qline = o.get("process_noise_line")
@@ -310,7 +310,7 @@ def render(R):
         a.plot(qt["process_noise_scale"], qt["rms_at_truth_deg"], "x:", color="0.6", label="started at the truth, σ = 1° (prior mean = truth)")
         a.plot(qt["process_noise_scale"], qt[f"rms_from_{fmt_e(q_at)}deg"], "o--", color=plain["color"] if plain else "C1", label=f"started ±{fmt_e(q_at)}° off (the gain)")
         band(a, qt["process_noise_scale"], qt["rms_from_lo"], qt["rms_from_hi"], plain["color"] if plain else "C1", 0.12)
-        for i, name in enumerate(smoothers):
+        for i, name in enumerate(unaided):
             if name in end.index:
                 a.axhline(end.loc[name, "rms_initial_deg"], color=_smc(R, i), ls="-.", lw=1, label=f"{name} (no aid)")
         a.axhline(crlb_end, color="k", ls=":", lw=2, label="CRLB")

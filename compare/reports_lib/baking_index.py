@@ -48,8 +48,8 @@ def linear_prior_index(e_deg, sigma_deg, crlb_deg, ref_rms_deg):
     return float(np.sqrt(pull**2 + ref_rms_deg**2) / ref_rms_deg), float(pull)
 
 
-def baking_table(df, lines, smoothers, smoother_ref, T, families=None):
-    """One row per (line, error) and per unaided estimator (``smoothers``, of ``families`` label → family): the end RMS, the reference's, the baking index and its interval,
+def baking_table(df, lines, unaided, unaided_ref, T, families=None):
+    """One row per (line, error) and per unaided estimator (``unaided``; ``families``: label → family, for the legend): the end RMS, the reference's, the baking index and its interval,
     and the index the prior alone would give a linear filter (``linear_prior_index``)."""
     rows = []
     refs = {}
@@ -70,16 +70,16 @@ def baking_table(df, lines, smoothers, smoother_ref, T, families=None):
             crlb = float(np.sqrt(np.mean(g["crlb_initial_heading_deg"] ** 2))) if len(g) else np.nan
             lin, pull = linear_prior_index(float(e), sig, crlb, rr)
             rows.append({"line": ln["prefix"], "legend": ln["legend"], "group": ln["group"], "error_deg": float(e), "estimator": lab, "reference": ref, "runs": int(len(j)), "declared_sigma_deg": sig, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": rr, "baking_index": r, "baking_lo": lo, "baking_hi": hi, "linear_prior_index": lin, "linear_prior_pull_deg": pull, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
-    if smoother_ref is not None:
-        b = _end_errors(df, smoother_ref, T)
-        for name in smoothers:
+    if unaided_ref is not None:
+        b = _end_errors(df, unaided_ref, T)
+        for name in unaided:
             a = _end_errors(df, name, T)
             j = a.index.intersection(b.index)
             if not len(j):
                 continue
             r, lo, hi = paired_ratio(a.loc[j], b.loc[j])
             g = df[(df["estimator"] == name) & (df["t_s"] == T)]
-            rows.append({"line": name, "legend": f"{name} ({(families or {}).get(name, 'smoother')}, no aid)", "group": "unaided", "error_deg": np.nan, "estimator": name, "reference": smoother_ref, "runs": int(len(j)), "declared_sigma_deg": np.nan, "linear_prior_index": 1.0, "linear_prior_pull_deg": 0.0, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
+            rows.append({"line": name, "legend": f"{name} ({(families or {}).get(name, 'smoother')}, no aid)", "group": "unaided", "error_deg": np.nan, "estimator": name, "reference": unaided_ref, "runs": int(len(j)), "declared_sigma_deg": np.nan, "linear_prior_index": 1.0, "linear_prior_pull_deg": 0.0, "rms_end_deg": float(np.sqrt(np.mean(a.loc[j] ** 2))), "rms_reference_deg": float(np.sqrt(np.mean(b.loc[j] ** 2))), "baking_index": r, "baking_lo": lo, "baking_hi": hi, "converged_end_frac": float(np.mean(g["converged_initial"].astype(bool))), "max_abs_err_end_deg": float(np.nanmax(np.abs(a.to_numpy(float)))), "nees_end_mean": float(np.nanmean(g["nees_initial"]))})
     return pd.DataFrame(rows)
 
 

@@ -64,7 +64,7 @@ def _physics_text(tab, disease, s, T, crlb_end, over, errors):
     )
 
 
-def _time_text(s, disease, smoothers, panels, T):
+def _time_text(s, disease, unaided, panels, T):
     parts = []
     for e in panels:
         seg = []
@@ -78,7 +78,7 @@ def _time_text(s, disease, smoothers, panels, T):
         if seg:
             parts.append(f"±{fmt_e(e)}°: " + "; ".join(seg))
     sm = []
-    for name in smoothers:
+    for name in unaided:
         g = s[s["estimator"] == name]
         sm.append(f"{name} {fmt(g['rms_initial_deg'].iloc[0])}° → {fmt(g['rms_initial_deg'].iloc[-1])}° (NEES {fmt(g['nees_initial_mean'].iloc[-1])})")
     return "RMS and mean NEES of the initial heading from the first evaluation to the end. " + ". ".join(parts) + ". Unaided (no aid): " + "; ".join(sm) + "."
@@ -94,7 +94,7 @@ def _end_text(tab, disease, errors, T):
     return f"After {fmt(T / 60)} min. " + ". ".join(parts) + "."
 
 
-def _remedy_text(tab, plain, remedies, smoothers, s, big, T, df=None, smoother_why=""):
+def _remedy_text(tab, plain, remedies, unaided, s, big, T, df=None, smoother_why=""):
     out = []
     for e in big:
         seg = []
@@ -105,7 +105,7 @@ def _remedy_text(tab, plain, remedies, smoothers, s, big, T, df=None, smoother_w
             r = _row(tab, ln["prefix"], e)
             if r is not None:
                 seg.append(f"{ln['legend']} {fmt(r['rms_end_deg'])}° (index {_bi(r)}, {pct(r['converged_end_frac'])} converged, NEES {fmt(r['nees_end_mean'])})")
-        for name in smoothers:
+        for name in unaided:
             r = tab[(tab["group"] == "unaided") & (tab["line"] == name)]
             if len(r):
                 seg.append(f"{name} {fmt(r.iloc[0]['rms_end_deg'])}° (index {_bi(r.iloc[0])})")

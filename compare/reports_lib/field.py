@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from northbench.compare.metrics import nees_summary
+from northbench.compare.metrics import nees_summary, rms, rms_bound
 from northbench.compare.report import fmt, pct
 
 from .common import color_of, declarations, figure, minutes, ratio, stats
@@ -24,6 +24,11 @@ def _best(L: pd.DataFrame, names) -> pd.Series | None:
     g = L[L["estimator"].isin(list(names))]
     g = g[np.isfinite(g["rms_initial_deg"].to_numpy(float))]
     return g.loc[g["rms_initial_deg"].idxmin()] if len(g) else None
+
+
+def _outside_band(g: pd.DataFrame) -> pd.DataFrame:
+    """The rows whose mean NEES of the initial heading lies outside its χ² band."""
+    return g[(g["nees_initial_mean"] < g["nees_initial_lo"]) | (g["nees_initial_mean"] > g["nees_initial_hi"])]
 
 
 def _versus(a: pd.Series, b: pd.Series) -> str:
@@ -87,7 +92,7 @@ def render(R):
                 x = minutes(g["t_s"]) * (1 + 0.012 * (i - len(ests) / 2))
                 err = np.vstack([y - g[f"rms_{col}_lo"].to_numpy(float), g[f"rms_{col}_hi"].to_numpy(float) - y])
                 a.errorbar(x, y, yerr=np.where(np.isfinite(err), err, 0), fmt="o-", color=c, ms=3, lw=1.1, capsize=2, elinewidth=0.7, label=e)
-            bb = s[~s["estimator"].isin(statics)].groupby("t_s")[bcol].mean()
+            bb = ref.groupby("t_s")[bcol].mean()
             a.plot(minutes(bb.index), bb.values, "k--", lw=2, label="Cramér–Rao bound")
             if off:
                 a.text(0.02, 0.02, "off scale: " + ", ".join(off), transform=a.transAxes, fontsize=7, va="bottom")
@@ -133,7 +138,7 @@ def render(R):
     bound_row = {"estimator": "bound"}
     for cid in order:
         L = end[(end["motion"] == cid) & ~end["estimator"].isin(statics)]
-        bound_row[cid] = fmt(float(np.sqrt(np.mean(L["bound_initial_deg"].to_numpy(float) ** 2))))
+        bound_row[cid] = fmt(rms_bound(L["bound_initial_deg"]))
     grid = pd.concat([grid, pd.DataFrame([bound_row])], ignore_index=True)
     R.table(
         grid,
@@ -153,8 +158,9 @@ def render(R):
     items = []
     fam_of = {e: decl[e]["family"] for e in ests}
     for cid in order:
-        L = end[end["motion"] == cid].copy()
-        L = L[~L["estimator"].isin(statics)] if len(L[~L["estimator"].isin(statics)]) else L
+        L = end[end["motion"] == cid]
+        judged = L[~L["estimator"].isin(statics)]
+        L = judged if len(judged) else L
         best = _best(L, ests)
         if best is None:
             continue
@@ -175,8 +181,9 @@ def render(R):
         c = _best(L, classical)
         if p is not None and c is not None:
             t += f"; against the classical coarse methods ({', '.join(classical)}): {_versus(p, c)}"
-        full = end[end["motion"] == cid].set_index("estimator")
-        out = [f"{e} {fmt(full.loc[e, 'nees_initial_mean'])}" for e in ests if e in full.index and not (full.loc[e, "nees_initial_lo"] <= full.loc[e, "nees_initial_mean"] <= full.loc[e, "nees_initial_hi"])]
+        full = end[end["motion"] == cid]
+        bad = _outside_band(full).set_index("estimator")["nees_initial_mean"]
+        out = [f"{e} {fmt(bad[e])}" for e in ests if e in bad.index]  # in the spec's order
         band_txt = f"[{fmt(full['nees_initial_lo'].iloc[0])}, {fmt(full['nees_initial_hi'].iloc[0])}]"
         t += f". NEES of the initial heading outside its 95% band {band_txt}: " + (", ".join(out) if out else "none")
         early = S[cid][(S[cid]["t_s"] == times[0]) & S[cid]["estimator"].isin([x for x in (pipeline, *gsum, *smoothers) if x])]
@@ -189,7 +196,7 @@ def render(R):
         parts = []
         for cid in order:
             g = frames[cid][(frames[cid]["estimator"] == c) & (frames[cid]["t_s"] == T)]
-            parts.append(f"{fmt(float(np.sqrt(np.mean(g['initial_heading_err_deg'] ** 2))))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {cid}")
+            parts.append(f"{fmt(rms(g['initial_heading_err_deg']))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {cid}")
         items.append(f"{c} assumes a static platform: {'; '.join(parts)}. Where its σ is that of a uniform heading (≈ 104°) it is saying that it cannot align there.")
     R.bullets(items)
 
@@ -206,7 +213,7 @@ def _overall(end, order, names, pipeline, gsum, smoothers, classical) -> str:
 
     def nees_out(group):
         g = end[end["estimator"].isin(group)]
-        bad = g[(g["nees_initial_mean"] < g["nees_initial_lo"]) | (g["nees_initial_mean"] > g["nees_initial_hi"])]
+        bad = _outside_band(g)
         if not len(bad):
             return "NEES inside its band on every motion"
         return "NEES outside its band on " + ", ".join(sorted({names.get(m, m) for m in bad["motion"]})) + f" ({fmt(bad['nees_initial_mean'].min())}–{fmt(bad['nees_initial_mean'].max())})"
@@ -235,6 +242,6 @@ def _motion_text(s, ests, statics, times, name) -> str:
     b = L[~L.index.isin(statics)]["bound_initial_deg"]
     return (
         f"{name}, after {fmt(T / 60)} min, RMS of the initial heading [95% interval]: " + "; ".join(parts)
-        + f". The bound is {fmt(float(np.sqrt(np.mean(b.to_numpy(float) ** 2))))}°. Left: the initial heading; right: the heading at the evaluation time, whose bound "
+        + f". The bound is {fmt(rms_bound(b))}°. Left: the initial heading; right: the heading at the evaluation time, whose bound "
         "is the attitude's own at that time. Points are offset slightly in time for legibility."
     )
