@@ -295,6 +295,12 @@ def cmd_run(a) -> int:
 
 
 def cmd_store(a) -> int:
+    if a.action == "migrate":
+        from .migrate import migrate_command
+
+        if not a.rev:
+            raise CLIError("store migrate: expected --from REV, the revision whose code made the committed runs")
+        return migrate_command(a)
     from .store import DEFAULT_RESULTS, NAME_RE, ResultsStore
 
     root = Path(a.results or DEFAULT_RESULTS)
@@ -390,10 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="few runs per point")
     r.set_defaults(func=cmd_run)
 
-    sp = sub.add_parser("store", help="maintain the results store (compact: one file per campaign)")
-    sp.add_argument("action", choices=["compact"])
-    sp.add_argument("campaigns", nargs="*", help="campaign names (default: every campaign in the store)")
+    sp = sub.add_parser("store", help="maintain the results store (compact: one file per campaign; migrate: carry committed runs across a code change that provably does not move them)")
+    sp.add_argument("action", choices=["compact", "migrate"])
+    sp.add_argument("campaigns", nargs="*", help="compact: campaign names (default: every campaign in the store); migrate: report names (default: every report with committed runs)")
     sp.add_argument("--results", help="results directory (default ./results)")
+    sp.add_argument("--from", dest="rev", help="migrate: the git revision whose code made the committed runs")
+    sp.add_argument("--jobs", "-j", type=int, help="migrate: processes per tree for the verification (default 2)")
+    sp.add_argument("--dry-run", action="store_true", help="migrate: say what would be carried, write nothing")
     sp.set_defaults(func=cmd_store)
     rp = sub.add_parser("report", help="render a report into reports/NAME/")
     rp.add_argument("name", help="report name (reports/NAME.toml)")

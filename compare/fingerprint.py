@@ -81,7 +81,7 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
         return None
     with open(spec.origin, "rb") as f:
         src = f.read()
-    tree = _unprefix(ast.parse(src, filename=spec.origin))
+    tree = _normalised(src, spec.origin)
     imports: list[str] = []
     pkg = modname if spec.submodule_search_locations else modname.rpartition(".")[0]
     for node in ast.walk(tree):
@@ -97,8 +97,21 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
             imports.append(mod)
             imports.extend(f"{mod}.{a.name}" for a in node.names)  # `from pkg import submodule`
             imports.extend(_defining_modules(mod, [a.name for a in node.names]))
-    digest = hashlib.sha256(ast.dump(_strip_docstrings(tree), include_attributes=False).encode()).hexdigest()
-    return digest, tuple(sorted(set(imports)))
+    return _tree_digest(tree), tuple(sorted(set(imports)))
+
+
+def _normalised(src: bytes, filename: str) -> ast.AST:
+    return _unprefix(ast.parse(src, filename=filename))
+
+
+def _tree_digest(tree: ast.AST) -> str:
+    return hashlib.sha256(ast.dump(_strip_docstrings(tree), include_attributes=False).encode()).hexdigest()
+
+
+def source_digest(src: bytes, filename: str = "<source>") -> str:
+    """A module's fingerprint from its source text: the AST hash of ``_parsed`` (docstrings, comments
+    and layout left out)."""
+    return _tree_digest(_normalised(src, filename))
 
 
 def _defining_modules(mod: str, names) -> list[str]:

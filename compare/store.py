@@ -154,7 +154,10 @@ PROVENANCE_COLUMNS = [("suite_version", pa.string())]
 LEGACY_VERSION = "0.1.0"
 FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS + PROVENANCE_COLUMNS]
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
-NOT_REPRODUCED = TIMING_COLUMNS + tuple(c for c, _ in PROVENANCE_COLUMNS)  # columns a recomputation need not reproduce
+# a committed row carried across a code change that provably does not move it (compare.migrate) keeps the
+# code identity that computed it in ``migrated_from`` (JSON with the revision; "" or absent: computed by its own code)
+MIGRATED_FROM = "migrated_from"
+NOT_REPRODUCED = TIMING_COLUMNS + tuple(c for c, _ in PROVENANCE_COLUMNS) + (MIGRATED_FROM,)  # columns a recomputation need not reproduce
 
 
 class StoreWarning(UserWarning):
