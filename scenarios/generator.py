@@ -4,7 +4,7 @@ Physics (docs/design.md, "Frames and units"): stationary IMU at a fixed place, N
 the record is the mean over (t_{k−1}, t_k] (record.py): the gyro row is the rotation vector of the exact
 inertial increment C_nb(t_{k−1})ᵀ·Exp(ω_ie^n·dt)·C_nb(t_k), divided by dt (so ω_ib = ω_nb + C_bn ω_ie,
 with no coning error); the accelerometer row is the mean specific force C_bn·(−g^n) by the trapezoid
-rule. Sensor errors per axis: (1 + scale)·truth + constant bias + Gauss–Markov bias + rate random walk +
+rule, plus, for an IMU away from the centre of rotation, the lever arm's (scenarios.lever_arm). Sensor errors per axis: (1 + scale)·truth + constant bias + Gauss–Markov bias + rate random walk +
 white noise of per-sample σ = density/√dt. Every random stream is its own child of the seed's
 ``SeedSequence``, so adding one error term does not change the others' draws.
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import motion
+from . import lever_arm, motion
 from .earth import earth_rate_ned, gravity_ned
 from .geometry import quat_from_euler_zyx, quat_from_rotvec, quat_mul_components, wrap_angle
 from .record import ImuRecord, Truth
@@ -49,6 +49,10 @@ def attitude_profile(spec: ScenarioSpec, t: np.ndarray, rng: np.random.Generator
         yaw = motion.maytag_yaw(t, spec.maytag_positions, spec.maytag_dwell_s, np.radians(spec.maytag_turn_rate_deg_s))
     elif spec.motion == "random-yaw":
         yaw = motion.random_yaw(t, rng, spec.bandwidth, spec.duration_s)
+    elif spec.motion == "sway":
+        amp, period = spec.sway()
+        r, p, yaw = motion.sway(t, rng, amp, period)
+        roll, pitch = roll + r, pitch + p
     elif spec.motion == "profile":
         table = motion.load_profile(spec.profile)
         r, p, y = motion.profile_attitude(t, table)
@@ -122,12 +126,20 @@ def generate(spec: ScenarioSpec, seed=0) -> tuple[ImuRecord, Truth]:
     t_ext = np.arange(-1, n) * dt  # t_{−1} .. t_{n−1}: row k covers (t_{k−1}, t_k]
     lat = spec.latitude
     heading0 = np.radians(spec.heading_deg) if spec.heading_deg is not None else _child(ss, _HEADING).uniform(-np.pi, np.pi)
-    roll, pitch, yaw = attitude_profile(spec, t_ext, _child(ss, _MOTION), heading0)
-    q = quat_from_euler_zyx(roll, pitch, yaw)  # C_nb at t_{−1} .. t_{n−1}
+    lever = spec.lever_arm()
+    if lever is None:
+        roll, pitch, yaw = attitude_profile(spec, t_ext, _child(ss, _MOTION), heading0)
+        q = quat_from_euler_zyx(roll, pitch, yaw)  # C_nb at t_{−1} .. t_{n−1}
+    else:  # one sample more on each side, for the lever arm's central differences
+        roll, pitch, yaw = attitude_profile(spec, np.arange(-2, n + 1) * dt, _child(ss, _MOTION), heading0)
+        q_wide = quat_from_euler_zyx(roll, pitch, yaw)  # t_{−2} .. t_n
+        roll, pitch, yaw, q = roll[1:-1], pitch[1:-1], yaw[1:-1], q_wide[1:-1]
     q_earth = quat_from_rotvec(earth_rate_ned(lat) * dt)
     omega, up_body = _rates_and_up(q, q_earth, dt, -gravity_ned(lat))
 
     f = 0.5 * (up_body[:-1] + up_body[1:])
+    if lever is not None:
+        f = f + lever_arm.specific_force(q_wide, lever, dt, earth_rate_ned(lat))
     sensor: SensorModel = spec.sensor_model()
     gyro, gb0, gbt = _apply_errors(omega, sensor.gyro, dt, _child(ss, _GYRO_BIAS), _child(ss, _GYRO_NOISE), _child(ss, _GYRO_DRIFT), _child(ss, _GYRO_RRW))
     if spec.vibration_m_s2 > 0:

@@ -8,6 +8,9 @@ that rate, so the profile is smooth (C∞) and its gyro signal exact.
 
 Random tilt: roll and pitch are independent sums of 16 sines with frequencies log-spaced up to
 ``tilt_bandwidth_hz``, scaled to an RMS of ``tilt_deg``.
+
+Sway (a moored ship, a vehicle with its engine running): roll, pitch and yaw each oscillate as
+A·sin(2π·t/T + φ) with its own amplitude A, period T and a phase φ uniform in [0, 2π).
 """
 
 from __future__ import annotations
@@ -71,6 +74,16 @@ def random_tilt(t: np.ndarray, rng: np.random.Generator, rms: float, f_hi: float
     amp = rms * np.sqrt(2.0 / N_TILT_COMPONENTS)
     a = np.full(f.size, amp)
     return sum_of_sines(t, a, 2.0 * np.pi * f, phase) - np.sum(a * np.sin(phase))
+
+
+def sway(t: np.ndarray, rng: np.random.Generator, amplitude: np.ndarray, period: np.ndarray):
+    """(roll, pitch, yaw) offsets (rad) of the sway motion at times t: amplitudes (3,) rad, periods (3,) s,
+    random phases; the yaw offset starts at 0."""
+    phase = rng.uniform(0.0, 2.0 * np.pi, 3)
+    w = 2.0 * np.pi / np.asarray(period, dtype=float)
+    a = np.asarray(amplitude, dtype=float)
+    ang = a * np.sin(np.multiply.outer(t, w) + phase)
+    return ang[:, 0], ang[:, 1], ang[:, 2] - a[2] * np.sin(phase[2])
 
 
 def maytag_yaw(t: np.ndarray, positions: int, dwell: float, turn_rate: float) -> np.ndarray:

@@ -16,7 +16,14 @@ import numpy as np
 from . import units as u
 from .sensors import SensorModel, TriadErrors, grade_names, sensor_model
 
-MOTIONS = ("static", "carousel", "maytag", "random-yaw", "profile")
+MOTIONS = ("static", "carousel", "maytag", "random-yaw", "profile", "sway")
+# a moored ship's sway (roll, pitch, yaw): amplitudes in degrees, periods in s, and the IMU's place from the
+# centre of rotation (body FRD, m: 5 m above it)
+SWAY_AMPLITUDE_DEG = (5.0, 2.0, 1.0)
+SWAY_PERIOD_S = (10.0, 8.0, 12.0)
+SWAY_LEVER_ARM_M = (0.0, 0.0, -5.0)
+# keys written by ``to_dict`` only when set, so that the content keys of specs without them are unchanged
+OPTIONAL_KEYS = ("noise_file", "sway_amplitude_deg", "sway_period_s", "lever_arm_m")
 
 
 class SpecError(ValueError):
@@ -85,7 +92,14 @@ _CHECKS: dict[str, tuple[Any, str]] = {
     "accel_scale_ppm": (_per_axis(_finite), "a scale-factor error in ppm"),
     "vibration_m_s2": (lambda v: _finite(v) and 0 <= v <= 100, "an RMS vibration specific force in [0, 100] m/s^2"),
     "noise_file": (lambda v: v is None or (isinstance(v, str) and len(v) > 0), "a path to a noise file (TOML, scenarios/noisefile.py)"),
+    "sway_amplitude_deg": (lambda v: v is None or _triple(v, lambda x: 0 <= x <= 45), "three sway amplitudes (roll, pitch, yaw) in [0, 45] degrees"),
+    "sway_period_s": (lambda v: v is None or _triple(v, lambda x: 0.1 <= x <= 3600), "three sway periods (roll, pitch, yaw) in [0.1, 3600] s"),
+    "lever_arm_m": (lambda v: v is None or _triple(v, lambda x: abs(x) <= 1000), "the IMU's position from the centre of rotation: three numbers (body x, y, z, FRD) within 1000 m"),
 }
+
+
+def _triple(v, ok) -> bool:
+    return isinstance(v, (list, tuple)) and len(v) == 3 and all(_finite(x) and ok(x) for x in v)
 
 
 def _grade_ok(v: str) -> bool:
@@ -142,6 +156,11 @@ class ScenarioSpec:
     vibration_m_s2: float = 0.0
     # a noise file (scenarios/noisefile.py) in place of the grade's figures; the overrides above still apply
     noise_file: str | None = None
+    # sway: (roll, pitch, yaw) amplitudes (deg) and periods (s); None: a moored ship's (SWAY_AMPLITUDE_DEG, SWAY_PERIOD_S)
+    sway_amplitude_deg: Any = None
+    sway_period_s: Any = None
+    # the IMU's position from the centre of rotation (body FRD, m); None: SWAY_LEVER_ARM_M for sway, at the centre otherwise
+    lever_arm_m: Any = None
 
     def __post_init__(self):
         self.validate()
@@ -158,6 +177,9 @@ class ScenarioSpec:
             raise SpecError(f"{where}: give gyro_arw_deg_rt_h or gyro_sigma_deg_h, not both")
         if self.motion == "profile" and not self.profile:
             raise SpecError(f"{where}.profile: motion 'profile' needs a profile CSV path")
+        for k in ("sway_amplitude_deg", "sway_period_s"):
+            if getattr(self, k) is not None and self.motion != "sway":
+                raise SpecError(f"{where}.{k}: applies to motion 'sway' only, not {self.motion!r}")
 
     @classmethod
     def from_mapping(cls, data: dict, where: str = "scenario") -> "ScenarioSpec":
@@ -184,12 +206,12 @@ class ScenarioSpec:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """Canonical dict: every field, lists for per-axis values; ``noise_file`` only when set (so the
-        content keys of specs without one are unchanged). The key holds the path, not the file's content."""
+        """Canonical dict: every field, lists for per-axis values; the OPTIONAL_KEYS only when set (so the
+        content keys of specs without them are unchanged). The key holds a noise file's path, not its content."""
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "noise_file" and v is None:
+            if f.name in OPTIONAL_KEYS and v is None:
                 continue
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
@@ -197,6 +219,19 @@ class ScenarioSpec:
     @property
     def latitude(self) -> float:
         return float(np.radians(self.latitude_deg))
+
+    def sway(self) -> tuple[np.ndarray, np.ndarray]:
+        """(amplitudes rad, periods s) of the sway motion's roll, pitch and yaw."""
+        a = SWAY_AMPLITUDE_DEG if self.sway_amplitude_deg is None else self.sway_amplitude_deg
+        p = SWAY_PERIOD_S if self.sway_period_s is None else self.sway_period_s
+        return np.radians(np.asarray(a, dtype=float)), np.asarray(p, dtype=float)
+
+    def lever_arm(self) -> np.ndarray | None:
+        """The IMU's position from the centre of rotation (3,), m, body FRD; None when at the centre."""
+        r = self.lever_arm_m if self.lever_arm_m is not None else (SWAY_LEVER_ARM_M if self.motion == "sway" else None)
+        if r is None or not np.any(np.asarray(r, dtype=float)):
+            return None
+        return np.asarray(r, dtype=float)
 
     def sensor_model(self) -> SensorModel:
         """The grade preset (or the noise file) with this spec's overrides and axis presence applied."""

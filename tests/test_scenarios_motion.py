@@ -139,6 +139,8 @@ MOTION_CASES = [
     dict(motion="random-yaw", bandwidth=5.0, latitude_deg=-60.0),
     dict(motion="random-yaw", bandwidth=10.0, tilt_deg=3.0, tilt_bandwidth_hz=0.2),
     dict(motion="carousel", yaw_rate_deg_s=20.0, roll_deg=5.0, pitch_deg=-8.0, tilt_drift_deg_h=30.0),
+    dict(motion="sway"),
+    dict(motion="sway", sway_amplitude_deg=(10.0, 4.0, 3.0), sway_period_s=(6.0, 7.0, 15.0), lever_arm_m=(1.0, -2.0, -8.0), tilt_deg=1.0),
 ]
 
 
@@ -217,3 +219,75 @@ def test_user_attitude_profile_is_followed(tmp_path):
     # and the gyro agrees with the truth attitude
     err = (truth_rotations(truth).inv() * integrate_gyro(rec, truth)).magnitude()
     assert err.max() < 1e-6
+
+
+# ------------------------------------------------------------------------------ sway and lever arm
+
+
+def _sine_fit(t, y, period):
+    """(a, b, max residual) of y ≈ a·sin(wt) + b·cos(wt) + c, least squares."""
+    w = 2 * math.pi / period
+    A = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return coef[0], coef[1], coef[2], np.abs(A @ coef - y).max()
+
+
+def test_sway_angles_are_sines_of_the_declared_amplitudes_and_periods():
+    amp, per = (5.0, 2.0, 1.0), (10.0, 8.0, 12.0)
+    spec = noise_free(motion="sway", heading_deg=40.0, roll_deg=1.0, duration_s=120.0, rate_hz=50.0)
+    _, truth = generate(spec, 3)
+    assert truth.yaw[0] == pytest.approx(40.0 * DEG, abs=1e-9)  # the initial heading is the declared one
+    for ang, a, T, mean in ((truth.roll, amp[0], per[0], 1.0), (truth.pitch, amp[1], per[1], 0.0), (np.unwrap(truth.yaw), amp[2], per[2], None)):
+        sa, sb, c, resid = _sine_fit(truth.time, ang, T)
+        assert resid < 1e-9
+        assert math.hypot(sa, sb) == pytest.approx(a * DEG, rel=1e-9)
+        if mean is not None:
+            assert c == pytest.approx(mean * DEG, abs=1e-12)
+    # the phases are random per run, the amplitudes are not
+    _, other = generate(spec, 4)
+    assert np.abs(other.roll - truth.roll).max() > 1e-3
+
+
+def test_sway_keys_only_with_sway_and_absent_from_other_content_keys():
+    from northbench.scenarios import SpecError
+
+    with pytest.raises(SpecError, match="sway_period_s: applies to motion 'sway' only"):
+        ScenarioSpec.from_mapping({"motion": "static", "sway_period_s": [5, 5, 5]})
+    with pytest.raises(SpecError, match="lever_arm_m: expected the IMU's position"):
+        ScenarioSpec.from_mapping({"motion": "carousel", "lever_arm_m": [0, 0]})
+    d = ScenarioSpec(motion="carousel").to_dict()
+    assert not {"sway_amplitude_deg", "sway_period_s", "lever_arm_m"} & set(d)
+    assert ScenarioSpec.from_mapping({"motion": "sway", "lever_arm_m": [0, 1, -2]}).to_dict()["lever_arm_m"] == [0.0, 1.0, -2.0]
+
+
+def test_lever_arm_specific_force_matches_the_closed_form_of_a_pure_roll():
+    """IMU h above the roll axis of a pure roll φ(t) = A·sin(wt + φ0): in body axes the accelerometers
+    feel ω̇×r + ω×(ω×r) = (0, h·φ̈, h·φ̇²) with r = (0, 0, −h), plus the Coriolis 2·Ω_b×(ω×r) and the
+    centripetal Ω_b×(Ω_b×r) of the Earth's rate; a record row is the trapezoid mean of its two ends."""
+    h, A, T, lat = 5.0, 5.0, 10.0, 40.0
+    kw = dict(motion="sway", sway_amplitude_deg=(A, 0.0, 0.0), sway_period_s=(T, 8.0, 12.0), heading_deg=30.0, latitude_deg=lat, duration_s=60.0, rate_hz=100.0, accel_scale_ppm=0.0, gyro_scale_ppm=0.0, accel_instability_mg=0.0)
+    rec, truth = generate(noise_free(lever_arm_m=(0.0, 0.0, -h), **kw), 7)
+    rec0, _ = generate(noise_free(lever_arm_m=(0.0, 0.0, 0.0), **kw), 7)
+    w = 2 * math.pi / T
+    sa, sb, _, resid = _sine_fit(truth.time, truth.roll, T)
+    assert resid < 1e-12
+
+    def closed(t):
+        phi = sa * np.sin(w * t) + sb * np.cos(w * t)
+        dphi = w * (sa * np.cos(w * t) - sb * np.sin(w * t))
+        out = np.zeros((t.size, 3))
+        r = np.array([0.0, 0.0, -h])
+        for k in range(t.size):
+            C = c_nb(phi[k], 0.0, 30.0 * DEG)
+            Om = C.T @ omega_ie_n(lat)
+            wr = np.cross([dphi[k], 0.0, 0.0], r)
+            out[k] = [0.0, -h * w * w * phi[k], h * dphi[k] ** 2]
+            out[k] += 2 * np.cross(Om, wr) + np.cross(Om, np.cross(Om, r))
+        return out
+
+    t = truth.time[::97]
+    dt = 1.0 / 100.0
+    want = 0.5 * (closed(t - dt) + closed(t))
+    got = (rec.accel - rec0.accel)[::97]
+    assert np.abs(want).max() > 0.1  # the lever's acceleration is there to be checked
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-6)  # central differences: (w·dt)²/12 ≈ 3e-6 relative
