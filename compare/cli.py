@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--realtime", action="store_true", help="write the rows paced to wall-clock time (sample time / --speed), flushed as they go: a live source for align --follow")
     s.add_argument("--speed", type=_float_in(1e-3, 1e6, "a speed factor"), help="with --realtime: seconds of data written per second of wall time (default 1)")
     s.add_argument("--spec", help="scenario spec TOML (a [scenario] table or top-level keys); flags override it")
-    s.add_argument("--motion", help="static, carousel, maytag, random-yaw or profile")
+    s.add_argument("--motion", help="static, carousel, maytag, random-yaw, profile or sway")
     s.add_argument("--yaw-rate", type=float, help="carousel yaw rate, deg/s")
     s.add_argument("--bandwidth", type=float, help="random-yaw bandwidth parameter 0..10")
     s.add_argument("--tilt", type=float, help="random tilt RMS amplitude, deg")

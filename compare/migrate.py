@@ -295,6 +295,7 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
     of ``new_tree`` (the tree this process imports). Rewrites each committed file atomically."""
     import pandas as pd
 
+    from .keys import canonical_json
     from .report import committed_runs, default_out, load_spec
     from .store import read_committed, write_compacted
 
@@ -356,7 +357,7 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
         if len(moved):
             m = carry[camp.name]
             moved["migrated_from"] = [json.dumps({"rev": rev, "code": json.loads(c)}, sort_keys=True) for c in moved["code"]]
-            moved["code"] = [json.dumps(m[k].code, sort_keys=True) for k in moved["key"]]
+            moved["code"] = [canonical_json(m[k].code) for k in moved["key"]]  # as the row builder writes it
             moved["key"] = [m[k].key for k in moved["key"]]
         out = pd.concat([x for x in (keep, moved) if len(x)], ignore_index=True) if len(keep) or len(moved) else df.iloc[:0]
         if "migrated_from" in out.columns:
