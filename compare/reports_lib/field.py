@@ -196,7 +196,7 @@ def render(R):
         parts = []
         for cid in order:
             g = frames[cid][(frames[cid]["estimator"] == c) & (frames[cid]["t_s"] == T)]
-            parts.append(f"{fmt(rms(g['initial_heading_err_deg']))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {cid}")
+            parts.append(f"{fmt(rms(g['initial_heading_err_deg']))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {names.get(cid, cid)}")
         items.append(f"{c} assumes a static platform: {'; '.join(parts)}. Where its σ is that of a uniform heading (≈ 104°) it is saying that it cannot align there.")
     R.bullets(items)
 
