@@ -34,6 +34,8 @@ left out of the committed file, so the next render computes them.
 from __future__ import annotations
 
 import ast
+import functools
+import hashlib
 import json
 import os
 import subprocess
@@ -134,15 +136,22 @@ class Plan:
 
 def module_digests(tree: Path) -> dict[str, str]:
     """{module name without the namespace: fingerprint} of every project module's source in ``tree``."""
-    from .fingerprint import source_digest
-
     out = {}
     for pkg in PROJECT:
         for p in sorted((tree / pkg).rglob("*.py")):
             rel = p.relative_to(tree).with_suffix("")
             parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
-            out[".".join(parts)] = source_digest(p.read_bytes(), str(p))
+            src = p.read_bytes()
+            out[".".join(parts)] = _source_digest(hashlib.sha256(src).hexdigest(), src)
     return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _source_digest(sha: str, src: bytes) -> str:
+    """A module's fingerprint from its source, parsed once per distinct text (``sha`` its hash)."""
+    from .fingerprint import source_digest
+
+    return source_digest(src)
 
 
 def changed_modules(old: dict, new: dict) -> list[str]:

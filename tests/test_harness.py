@@ -242,6 +242,7 @@ def test_corrupted_file_is_recomputed_with_a_warning(tmp_path):
     assert (tmp_path / "tiny" / (victim.name + ".corrupt")).exists()
 
 
+@pytest.mark.slow  # three executors end to end (the shared harness check runs it too): the slow step
 def test_dask_and_processes_give_the_same_rows_as_serial(tmp_path):
     camp = Campaign.from_mapping(tiny())
     a = run_campaign(camp, executor="serial", results=tmp_path / "a")

@@ -163,7 +163,7 @@ def _run(cwd: Path, toml: Path, results: Path) -> tuple[int, int, int]:
 
 @pytest.mark.parametrize(
     "path, old, new",
-    [("scenarios/generator.py", "small = s < 1e-8", "small = s < 1e-9"), ("compare/metrics.py", "FAIL_K = 5.0", "FAIL_K = 4.0")],
+    [("scenarios/generator.py", "small = s < 1e-8", "small = s < 1e-9"), pytest.param("compare/metrics.py", "FAIL_K = 5.0", "FAIL_K = 4.0", marks=pytest.mark.slow)],
     ids=["generator", "metrics"],
 )
 def test_editing_a_constant_recomputes_and_reverting_serves_the_stored_rows(tmp_path, path, old, new):

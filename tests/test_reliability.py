@@ -98,6 +98,7 @@ def _strip(df):
     return df.drop(columns=[c for c in df.columns if t.search(c)]).sort_values(["point", "estimator", "seed_index", "t_s"]).reset_index(drop=True)
 
 
+@pytest.mark.slow  # a real Dask cluster and a killed worker: the slow step
 def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
     from dask.distributed import Client, LocalCluster
 
@@ -126,6 +127,7 @@ def test_dask_worker_killed_mid_campaign_still_completes(tmp_path):
     pd.testing.assert_frame_equal(_strip(ref), _strip(result["df"]), check_exact=True)
 
 
+@pytest.mark.slow  # a real SIGINT mid-campaign and a resume: the slow step
 def test_ctrl_c_stops_cleanly_and_keeps_what_is_finished(tmp_path):
     p = tmp_path / "tiny.toml"
     p.write_text(TINY.format(runs=8))
