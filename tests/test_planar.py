@@ -45,3 +45,43 @@ def test_the_minimum_is_stationary(record):
     g0 = J.T @ pp.residuals(pp.initial(x[0] + 0.3, K, x[K + 1], x[K + 2]), K)
     assert np.linalg.norm(g) <= 1e-6 * np.linalg.norm(g0)
     assert abs(np.angle(np.exp(1j * (x[0] - truth.heading0)))) < 5 * pp.covariance_terms(x, K)[0]
+
+
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_rigid_profile_is_the_full_cost_on_the_rigid_chain(record, compensation):
+    """The closed-form profile equals the full problem's cost at x = rigid chain from ψ_0 with the best
+    b_x, minus the yaw terms (zero on the chain) — checked against ``residuals`` at a few headings; the
+    best b_x is a stationary point of that cost."""
+    from northbench.estimators.planar_rigid import rigid_profile
+
+    rec, truth = record
+    pp = PlanarProblem(Problem(rec, truth.latitude, truth.sensor.prior(), np.array([120.0]), "planar"), compensation, 1.0)
+    K = pp.bins.K
+    hs = np.array([-2.5, -0.3, 0.9, 2.8])
+    cost, bx = rigid_profile(pp, K, hs)
+    for h, c, b in zip(hs, cost, bx):
+        r = pp.residuals(pp.initial(h, K, b, 0.0), K)
+        full = 0.5 * float(r[K:] @ r[K:])  # horizontal residuals and both bias priors (b_z = 0: its prior term is 0)
+        assert float(r[:K] @ r[:K]) < 1e-12  # on the chain the yaw residuals vanish (to rounding of the cumulative sum)
+        assert c == pytest.approx(full, rel=1e-9)
+        e = 1e-3 * pp.sbx
+        cp = 0.5 * float(np.sum(pp.residuals(pp.initial(h, K, b + e, 0.0), K)[K:] ** 2))
+        cm = 0.5 * float(np.sum(pp.residuals(pp.initial(h, K, b - e, 0.0), K)[K:] ** 2))
+        assert cp >= full and cm >= full
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_rigid_start_reaches_the_multi_start_minimum(seed):
+    """From the rigid reduction's global minimum one Levenberg–Marquardt solve finds the minimum that four
+    starts round the circle find (the same heading to 1e-6 σ-units of rounding, the same cost)."""
+    from northbench.estimators.planar_rigid import rigid_start
+
+    spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=120, rate_hz=50, grade="tactical", gyro_sigma_deg_h=3, gyro_axes="xz")
+    rec, truth = generate(spec, seed)
+    for comp in ("exact", "zeroth"):
+        pp = PlanarProblem(Problem(rec, truth.latitude, truth.sensor.prior(), np.array([120.0]), "planar"), comp, 1.0)
+        K = pp.bins.K
+        ref, c_ref = min((pp.solve(pp.initial(p, K), K) for p in np.linspace(-np.pi, np.pi, 4, endpoint=False)), key=lambda r: r[1])
+        x, c = pp.solve(rigid_start(pp, K), K)
+        assert c == pytest.approx(c_ref, rel=1e-9, abs=1e-9)
+        assert abs(np.angle(np.exp(1j * (x[0] - ref[0])))) < 1e-6
