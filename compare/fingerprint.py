@@ -88,16 +88,20 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
         if isinstance(node, ast.Import):
             imports.extend(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = pkg.split(".")
-                base = ".".join(parts[: len(parts) - node.level + 1])
-                mod = f"{base}.{node.module}" if node.module else base
-            else:
-                mod = node.module or ""
+            mod = import_from_module(node, pkg)
             imports.append(mod)
             imports.extend(f"{mod}.{a.name}" for a in node.names)  # `from pkg import submodule`
             imports.extend(_defining_modules(mod, [a.name for a in node.names]))
     return _tree_digest(tree), tuple(sorted(set(imports)))
+
+
+def import_from_module(node: ast.ImportFrom, pkg: str) -> str:
+    """The module a ``from … import`` statement of a module in package ``pkg`` names (relative resolved)."""
+    if node.level:
+        parts = pkg.split(".")
+        base = ".".join(parts[: len(parts) - node.level + 1])
+        return f"{base}.{node.module}" if node.module else base
+    return node.module or ""
 
 
 def _normalised(src: bytes, filename: str) -> ast.AST:

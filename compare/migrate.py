@@ -161,7 +161,7 @@ def changed_modules(old: dict, new: dict) -> list[str]:
 def _imports(tree: Path, mod: str) -> list[tuple[str, list[str]]]:
     """(module, names) of each import statement of ``mod``'s source in ``tree`` (names of the suite without
     the namespace; relative imports resolved)."""
-    from .fingerprint import logical
+    from .fingerprint import import_from_module, logical
 
     p = tree / Path(*mod.split("."))
     path = p / "__init__.py" if p.is_dir() else p.with_suffix(".py")
@@ -173,13 +173,7 @@ def _imports(tree: Path, mod: str) -> list[tuple[str, list[str]]]:
         if isinstance(node, ast.Import):
             out += [(logical(a.name), []) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = pkg.split(".")
-                base = ".".join(parts[: len(parts) - node.level + 1])
-                m = f"{base}.{node.module}" if node.module else base
-            else:
-                m = logical(node.module or "")
-            out.append((m, [a.name for a in node.names]))
+            out.append((logical(import_from_module(node, pkg)), [a.name for a in node.names]))
     return out
 
 

@@ -12,6 +12,8 @@ import pytest
 from northbench.compare import migrate
 from northbench.compare.keys import run_seed
 
+from .test_report_committed import TINY
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -116,27 +118,6 @@ def test_the_scenario_side_is_what_the_row_builder_calls(monkeypatch):
     assert 'ScenarioSpec.from_mapping(spec_dict, where="scenario")' in src and "generate(spec, run_seed(root, spec_dict, index))" in src
 
 
-TINY = """
-[report]
-kind = "summary"
-title = "tiny"
-[options]
-order = ["carousel", "random", "static"]
-[[estimator]]
-name = "coarse"
-[[estimator]]
-name = "ekf"
-initial_heading_error_deg = 5
-[campaigns.carousel]
-campaign = { name = "mig-carousel", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
-scenario = { motion = "carousel", duration_s = 20, rate_hz = 50 }
-[campaigns.random]
-campaign = { name = "mig-random", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
-scenario = { motion = "random-yaw", duration_s = 20, rate_hz = 50 }
-[campaigns.static]
-campaign = { name = "mig-static", runs = 2, quick_runs = 1, eval_times_s = [10, 20] }
-scenario = { motion = "static", duration_s = 20, rate_hz = 50, grade = "navigation" }
-"""
 
 
 @pytest.mark.slow
@@ -165,10 +146,10 @@ def test_a_rendered_report_is_carried_and_re_renders_computing_nothing(tmp_path,
     subprocess.run([sys.executable, "-c", code, "report", str(spec), "--results", str(tmp_path / "res-old"), "-j", "1"], cwd=old, env={**os.environ, "PYTHONPATH": str(old)}, check=True, capture_output=True)
     plan = migrate.migrate_report(str(spec), old, ROOT, "rev-under-test", jobs=1, progress=lambda *_: None)
     assert plan.changed == ["scenarios.generator"] and plan.refused == ""
-    moved = {"mig-random"} if moves_random else set()
+    moved = {"tiny-random"} if moves_random else set()
     for name, st in plan.files.items():
         assert st == ({"current": 0, "carried": 0, "dropped": 4} if name in moved else {"current": 0, "carried": 4, "dropped": 0}), (name, st)
-    carried = pd.read_parquet(tmp_path / "rep" / "mig" / "runs" / "mig-static.parquet")
+    carried = pd.read_parquet(tmp_path / "rep" / "mig" / "runs" / "tiny-static.parquet")
     assert carried["migrated_from"].str.contains("rev-under-test").all()
     r = render(spec, results=tmp_path / "res-new", jobs=1)
     assert sum(c.computed for c in r.campaigns) == (4 if moves_random else 0)

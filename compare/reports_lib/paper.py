@@ -209,7 +209,7 @@ def _fig5(R, s, models):
 def _fig6(R, s, models):
     end = _at_end(s)
     fig, ax = figure(2, len(models), w=5.2, h=3.6, sharex=True)
-    out_rows, notes, limits = [], [], []
+    out_rows, limits = [], []
     for j, model in enumerate(models):
         m = end[end["model"] == model]
         for (b, comp), g in sorted(m.groupby(["bin_s", "compensation"])):
