@@ -27,8 +27,8 @@ REV the key of this tree's code when, and only when, it shows that this tree mak
 Under 1–4 the row builder and the estimator are the same code given the same inputs, so the row is the
 one this tree would compute; it gets this tree's key and code, and keeps REV's code identity in the
 ``migrated_from`` column (JSON with the revision), so a carried row is told from a computed one.
-``northbench report NAME --recompute`` checks any of them bit for bit. Rows that fail a condition are
-left out of the committed file, so the next render computes them.
+``northbench report NAME --recompute`` checks any of them bit for bit. A row that fails a condition is
+left as it is: the next render computes its run anew (and writes the committed file without it).
 """
 
 from __future__ import annotations
@@ -322,11 +322,14 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
             for t in u.tasks:
                 tasks[t.run_id] = (t, (u.spec, u.root_seed, u.seed_index))
         first = df.drop_duplicates("key")
+        present = set(first["key"])
         stats = {"current": 0, "carried": 0, "dropped": 0}
         for key, run_id, name_, code in zip(first["key"], first["run_id"], first["estimator_name"], first["code"]):
             t = tasks.get(run_id)
             if t is not None and t[0].key == key:
                 stats["current"] += 1
+            elif t is not None and t[0].key in present:  # its current row is in the file already
+                stats["dropped"] += 1
             elif t is not None and not refused and json.loads(code) == old_info["identity"].get(name_) and t[0].code == new_info["identity"].get(name_) and t[0].code["estimator"] == json.loads(code)["estimator"]:
                 todo.append((camp.name, key, t[0], t[1]))
             else:
@@ -354,8 +357,8 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
         df = frames[camp.name]
         if not len(df):
             continue
-        tasks_now = {t.key for u in camp.units() for t in u.tasks}
-        keep = df[df["key"].isin(tasks_now)].copy()
+        # a row not carried stays as it is (a render serves only current keys; if the code returns, so does it)
+        keep = df[~df["key"].isin(carry.get(camp.name, {}))].copy()
         moved = df[df["key"].isin(carry.get(camp.name, {}))].copy()
         if len(moved):
             m = carry[camp.name]

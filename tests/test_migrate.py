@@ -151,6 +151,8 @@ def test_a_rendered_report_is_carried_and_re_renders_computing_nothing(tmp_path,
         assert st == ({"current": 0, "carried": 0, "dropped": 4} if name in moved else {"current": 0, "carried": 4, "dropped": 0}), (name, st)
     carried = pd.read_parquet(tmp_path / "rep" / "mig" / "runs" / "tiny-static.parquet")
     assert carried["migrated_from"].str.contains("rev-under-test").all()
+    kept = pd.read_parquet(tmp_path / "rep" / "mig" / "runs" / "tiny-random.parquet")
+    assert kept["key"].nunique() == 4  # rows not carried stay in the file (not served; the render recomputes them)
     r = render(spec, results=tmp_path / "res-new", jobs=1)
     assert sum(c.computed for c in r.campaigns) == (4 if moves_random else 0)
     render(spec, results=tmp_path / "res-check", jobs=1, recompute=True)  # raises if a carried row is not reproduced
