@@ -425,7 +425,11 @@ def main(argv=None) -> int:
     allocator.tune()
     try:
         parser = build_parser()
-        a = parser.parse_args(argv)
+        a, extra = parser.parse_known_args(argv)
+        if extra and getattr(a, "command", None) == "store" and not any(x.startswith("-") for x in extra):
+            a.campaigns = list(a.campaigns) + extra  # names after the options (`store migrate --from REV NAME`)
+        elif extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
         json_errors = bool(getattr(a, "json", False)) and getattr(a, "command", None) == "align"
         if not getattr(a, "func", None):
             parser.print_help()

@@ -286,7 +286,8 @@ def export_tree(repo: Path, rev: str, dest: Path) -> str:
         raise MigrationError(f"--from {rev}: not a commit of {repo}")
     commit = r.stdout.strip()
     with tempfile.TemporaryFile() as buf:
-        subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit], stdout=buf, check=True)
+        # the code only (the package folders and the project file), not the committed runs
+        subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, *PROJECT, "northbench", "pyproject.toml"], stdout=buf, check=True)
         buf.seek(0)
         with tarfile.open(fileobj=buf) as tar:
             tar.extractall(dest, filter="data")

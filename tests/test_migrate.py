@@ -156,3 +156,16 @@ def test_a_rendered_report_is_carried_and_re_renders_computing_nothing(tmp_path,
     r = render(spec, results=tmp_path / "res-new", jobs=1)
     assert sum(c.computed for c in r.campaigns) == (4 if moves_random else 0)
     render(spec, results=tmp_path / "res-check", jobs=1, recompute=True)  # raises if a carried row is not reproduced
+
+
+def test_cli_takes_report_names_before_or_after_the_options_and_refuses_in_one_line(capsys):
+    from northbench.compare.cli import main
+
+    for argv in (["store", "migrate", "--from", "HEAD", "--dry-run", "no-such-report"], ["store", "migrate", "no-such-report", "--from", "HEAD"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "no-such-report: no such report" in err, err
+    assert main(["store", "migrate", "summary"]) == 2
+    assert "expected --from REV" in capsys.readouterr().err
+    assert main(["store", "migrate", "--from", "not-a-revision-xyz", "summary"]) == 2
+    assert "--from not-a-revision-xyz: not a commit" in capsys.readouterr().err
