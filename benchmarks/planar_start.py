@@ -33,11 +33,12 @@ CONFIGS = {
 }
 
 
-def solve(pp: PlanarProblem, starts: int | None):
-    """[(ψ_0, cost)] per evaluation time: ``starts`` cold starts, or the rigid start when None, plus the warm start."""
+def solve(pp: PlanarProblem, starts: int | None, times=TIMES, report=None):
+    """[(ψ_0, cost)] per evaluation time: ``starts`` cold starts, or the rigid start when None, plus the
+    warm start (``PlanarProblem.solve_batch``'s loop); ``report(x, K)`` is called with each solution."""
     b = pp.bins
     prev, out = None, []
-    for te in TIMES:
+    for te in times:
         K = min(int(max(np.searchsorted(b.node_time, te + 1e-9, side="right") - 1, 1)), b.K)
         cands = [rigid_start(pp, K)] if starts is None else [pp.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
         if prev is not None:
@@ -49,7 +50,24 @@ def solve(pp: PlanarProblem, starts: int | None):
         best, cost = min((pp.solve(x0, K) for x0 in cands), key=lambda r: r[1])
         prev = (best, K)
         out.append((best[0], cost))
+        if report is not None:
+            report(best, K)
     return out
+
+
+def solve_batch_rigid(pp: PlanarProblem, starts: int):
+    """``PlanarProblem.solve_batch`` with the rigid start in place of the ``starts`` cold starts: the same
+    Estimate (benchmarks/paper_runs.py --with-next times lm with it)."""
+    from northbench.estimators.base import EstimateBuilder
+
+    out = EstimateBuilder(pp.problem.eval_times, {"compensation": pp.compensation, "model": "planar"})
+
+    def report(x, K):
+        s0, sK, sbx, sbz = pp.covariance_terms(x, K)
+        out.add(x[K], sK, x[0], s0, [x[K + 1], 0.0, x[K + 2]], [sbx, np.inf, sbz])
+
+    solve(pp, None, list(pp.problem.eval_times), report)
+    return out.build()
 
 
 def main(argv=None) -> int:
