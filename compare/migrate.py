@@ -131,7 +131,7 @@ class Plan:
     rev: str
     changed: list[str]
     refused: str = ""  # why no row can be carried ("" when conditions 1 and 2 hold)
-    files: dict = field(default_factory=dict)  # path → {"current", "carried", "dropped"} run counts
+    files: dict = field(default_factory=dict)  # campaign name → {"current", "carried", "dropped"} run counts
 
 
 def module_digests(tree: Path) -> dict[str, str]:
@@ -235,7 +235,8 @@ def check_change(old_tree: Path, new_tree: Path, old_info: dict, new_info: dict)
     in_est = sorted(d & est_mods)
     if in_est:
         return changed, f"changed modules imported by an estimator: {', '.join(in_est)}"
-    bad = boundary_violations(new_tree, d, row_making) + boundary_violations(old_tree, d, row_making)
+    # an unchanged module has the same import statements in both trees (they are part of its fingerprint)
+    bad = boundary_violations(new_tree, d, row_making)
     if bad:
         return changed, "a changed module is reached other than through ScenarioSpec and generate: " + "; ".join(sorted(set(bad))[:4])
     return changed, ""
@@ -301,7 +302,7 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
 
     from .keys import canonical_json
     from .report import committed_runs, default_out, load_spec
-    from .store import read_committed, write_compacted
+    from .store import MIGRATED_FROM, read_committed, write_compacted
 
     spec = load_spec(name)
     runs_dir = committed_runs(spec, "full", default_out(spec, "full"))
@@ -313,7 +314,7 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
     old_info, new_info = tree_info(old_tree, names, python), tree_info(new_tree, names, python)
     changed, refused = check_change(old_tree, new_tree, old_info, new_info)
     plan = Plan(rev, changed, refused)
-    todo = []  # (campaign, key, task, unit) of rows to carry once their scenario side is verified
+    todo = []  # (campaign, key, task, unit as JSON) of rows to carry once their scenario side is verified
     for camp in camps:
         df = frames[camp.name]
         if not len(df):
@@ -331,59 +332,63 @@ def migrate_report(name: str, old_tree: Path, new_tree: Path, rev: str, jobs: in
                 stats["current"] += 1
             elif t is not None and t[0].key in present:  # its current row is in the file already
                 stats["dropped"] += 1
-            elif t is not None and not refused and json.loads(code) == old_info["identity"].get(name_) and t[0].code == new_info["identity"].get(name_) and t[0].code["estimator"] == json.loads(code)["estimator"]:
-                todo.append((camp.name, key, t[0], t[1]))
+            elif t is not None and not refused and _made_by(json.loads(code), t[0].code, old_info["identity"].get(name_), new_info["identity"].get(name_)):
+                todo.append((camp.name, key, t[0], json.dumps(t[1], sort_keys=True)))
             else:
                 stats["dropped"] += 1
         plan.files[camp.name] = stats
-    units = sorted({json.dumps(u, sort_keys=True) for *_, u in todo})
-    if todo:
-        progress(f"{name}: verifying the scenario side of {len(units)} (scenario, seed) pair(s) in both trees")
-    ulist = [json.loads(u) for u in units]
+    units = sorted({u for *_, u in todo})
     verified = set()
-    if ulist:
+    if units:
+        progress(f"{name}: verifying the scenario side of {len(units)} (scenario, seed) pair(s) in both trees")
+        ulist = [json.loads(u) for u in units]
         a = scenario_digests(old_tree, ulist, jobs, python)
         b = scenario_digests(new_tree, ulist, jobs, python)
         verified = {u for u, x, y in zip(units, a, b) if x == y}
     carry: dict[str, dict] = {}
     for cname, key, task, u in todo:
-        if json.dumps(u, sort_keys=True) in verified:
+        if u in verified:
             carry.setdefault(cname, {})[key] = task
             plan.files[cname]["carried"] += 1
         else:
             plan.files[cname]["dropped"] += 1
     if dry_run:
         return plan
-    for camp in camps:
-        df = frames[camp.name]
-        if not len(df):
-            continue
+    for cname, m in carry.items():
+        df = frames[cname]
         # a row not carried stays as it is (a render serves only current keys; if the code returns, so does it)
-        keep = df[~df["key"].isin(carry.get(camp.name, {}))].copy()
-        moved = df[df["key"].isin(carry.get(camp.name, {}))].copy()
-        if len(moved):
-            m = carry[camp.name]
-            moved["migrated_from"] = [json.dumps({"rev": rev, "code": json.loads(c)}, sort_keys=True) for c in moved["code"]]
-            moved["code"] = [canonical_json(m[k].code) for k in moved["key"]]  # as the row builder writes it
-            moved["key"] = [m[k].key for k in moved["key"]]
-        out = pd.concat([x for x in (keep, moved) if len(x)], ignore_index=True) if len(keep) or len(moved) else df.iloc[:0]
-        if "migrated_from" in out.columns:
-            out["migrated_from"] = out["migrated_from"].fillna("").astype(str)
-        write_compacted(out, runs_dir / f"{camp.name}.parquet")
+        carried = df["key"].isin(m)
+        moved = df[carried].copy()
+        moved[MIGRATED_FROM] = [json.dumps({"rev": rev, "code": json.loads(c)}, sort_keys=True) for c in moved["code"]]
+        moved["code"] = [canonical_json(m[k].code) for k in moved["key"]]  # as the row builder writes it
+        moved["key"] = [m[k].key for k in moved["key"]]
+        out = pd.concat([df[~carried], moved], ignore_index=True)
+        out[MIGRATED_FROM] = out[MIGRATED_FROM].fillna("").astype(str)
+        write_compacted(out, runs_dir / f"{cname}.parquet")
     return plan
+
+
+def _made_by(stored: dict, today: dict, rev_identity: dict | None, tree_identity: dict | None) -> bool:
+    """Condition 4 and the unchanged estimator: the stored row's code is REV's, the task's is this tree's,
+    and the estimator's own fingerprint is the same in both."""
+    return stored == rev_identity and today == tree_identity and today["estimator"] == stored["estimator"]
+
+
+def _has_committed_runs(spec) -> bool:
+    from .report import committed_runs, default_out
+
+    return committed_runs(spec, "full", default_out(spec, "full")).is_dir()
 
 
 def migrate_command(a) -> int:
     """``northbench store migrate --from REV [REPORT ...]``: carry committed runs to this tree's code."""
-    from .report import ReportError
+    from .report import ReportError, load_spec
     from .specs import all_specs
-
-    from .report import committed_runs, default_out, load_spec
 
     new_tree = Path(__file__).resolve().parent.parent
     if not (new_tree / "pyproject.toml").is_file() or not (new_tree / "scenarios" / "generator.py").is_file():
         raise MigrationError(f"{new_tree}: not a source checkout (store migrate reads the repository's history)")
-    reports = a.campaigns or [n for n, s in all_specs().items() if s.kind == "report" and committed_runs(load_spec(n), "full", default_out(load_spec(n), "full")).is_dir()]
+    reports = a.campaigns or [n for n, s in all_specs().items() if s.kind == "report" and _has_committed_runs(load_spec(n))]
     plan = None
     with tempfile.TemporaryDirectory(prefix="northbench-rev-") as tmp:
         commit = export_tree(new_tree, a.rev, Path(tmp))
