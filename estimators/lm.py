@@ -1,8 +1,11 @@
 """``lm``: batch MAP over the whole pose graph by Levenberg–Marquardt.
 
-Spatial model: gtsam's LevenbergMarquardtOptimizer on the factors of ``spatial_graph`` — the very
-factors ``isam2`` uses, so that batch against incremental is the only difference. gtsam rather than
-scipy because the gyro factors are gtsam's own C++ AHRSFactor on the SO(3) manifold.
+Spatial model: gtsam's Levenberg–Marquardt algorithm (``levenberg.optimize``: gtsam's linearisation,
+damping and elimination, the loop in Python so that the Python factors see the caller's Values) on the
+factors of ``spatial_graph`` — the very factors ``isam2`` uses, so that batch against incremental is the
+only difference. gtsam rather than scipy because the gyro factors are gtsam's own C++ AHRSFactor on the
+SO(3) manifold. The first λ is ``FIRST_LAMBDA`` rather than gtsam's 1e-5: every solve starts at a rigid
+minimum, where Gauss–Newton steps are already good and heavier damping only adds iterations.
 
 Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse direct steps
 (``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
@@ -15,12 +18,13 @@ C_nb(t0) and the biases free), profiled over ``heading_grid`` headings on a coar
 ``coarse_bin_s``), refined on the full-resolution graph, and the full graph is solved from there with
 Marquardt-scaled damping. A batch estimator solves on the data up to each evaluation time; each solve
 after the first is also started from the rigid minimum nearest the last solve, and once the heading
-1σ is below ``settle_sigma_deg`` that warm start alone is used. ``starts`` is the planar multi-start.
+1σ is below ``settle_sigma_deg`` that warm start alone is used. The planar model starts at its rigid
+reduction's closed-form global minimum (``planar_rigid``); ``starts`` adds that many cold starts round the
+circle (planar only).
 """
 
 from __future__ import annotations
 
-import gtsam
 import numpy as np
 
 from northbench.scenarios.geometry import node_at
@@ -28,6 +32,7 @@ from northbench.scenarios.geometry import node_at
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
 from .heading_search import CoarseSearch, global_start, honest_sigma, lm_params, spatial_noise
+from .levenberg import optimize
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
 from .preintegration import preintegrate
@@ -35,16 +40,19 @@ from .rigid import RigidProblem
 from .spatial_graph import A, B, R, SpatialFactors
 
 
+FIRST_LAMBDA = 1e-10  # the first damping λ of each spatial solve (benchmarks/RESULTS.md: paper_runs --with-next)
+
+
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.4"
+    version = "1.5"
     models = ("spatial", "planar")
     family = "smoother"
     param_constraints = {
         "model": P.MODEL,
         "compensation": P.COMPENSATION,
         "bin_s": P.BIN_S,
-        "starts": P.Interval(1, 64, integer=True),
+        "starts": P.Interval(0, 64, integer=True),
         "heading_grid": P.HEADING_GRID,
         "coarse_bin_s": P.COARSE_BIN_S,
         "max_iterations": P.MAX_ITERATIONS,
@@ -52,7 +60,7 @@ class LevenbergMarquardt(Estimator):
     }
     summary = "batch MAP smoother: Levenberg-Marquardt over the preintegral pose graph (gtsam; scipy for planar), global heading search"
 
-    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=4, heading_grid=36, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):
+    def __init__(self, *, model="auto", compensation="exact", bin_s=1.0, starts=0, heading_grid=36, coarse_bin_s=10.0, max_iterations=100, settle_sigma_deg=2.0):
         self.model = model
         self.compensation = compensation
         self.bin_s = bin_s
@@ -87,7 +95,9 @@ class LevenbergMarquardt(Estimator):
                 candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
             C0, b, a, _ = min(candidates, key=lambda c: c[3])
             v0 = F.initial_values(C0, b, k_end, accel_bias=a)
-            best = gtsam.LevenbergMarquardtOptimizer(g, v0, lm_params(self.max_iterations)).optimize()
+            params = lm_params(self.max_iterations)
+            params.setlambdaInitial(FIRST_LAMBDA)
+            best = optimize(g, v0, params)[0]
             prev = best
             s0 = self._report(out, F, g, best, k_end, search)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))

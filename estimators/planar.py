@@ -8,8 +8,8 @@ heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (docs/design.md
               Z_k = Ω_h [cos ψ_k·C_k − sin ψ_k·S_k] + b_x·Δt         (exact; C_k, S_k from the yaw gyro)
   with σ = N_x √Δt; plus the turn-on priors on b_x and b_z.
 
-Solved by Levenberg–Marquardt with sparse direct steps (scipy.sparse splu) from a multi-start over
-the initial heading.
+Solved by Levenberg–Marquardt with sparse direct steps (scipy.sparse splu), started at the global
+minimum of the rigid reduction over the initial heading (``planar_rigid``).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.measurement import check_compensation, planar_earth_rate
 
 from .base import Estimate, EstimateBuilder, Problem, UnsupportedInput
+from .planar_rigid import rigid_start
 from .preintegration import preintegrate
 
 
@@ -205,14 +206,17 @@ class PlanarProblem:
             var = np.full(4, np.inf)
         return np.sqrt(np.where(var > 0, var, np.inf))
 
-    def solve_batch(self, starts: int) -> Estimate:
+    def solve_batch(self, starts: int = 0) -> Estimate:
+        """Solve on the data up to each evaluation time, from the rigid reduction's global minimum
+        (``planar_rigid.rigid_start``), the last solution continued, and ``starts`` cold starts spread
+        round the circle; the lowest cost is kept."""
         b = self.bins
         out = EstimateBuilder(self.problem.eval_times, {"compensation": self.compensation, "model": "planar"})
         prev = None
         for te in self.problem.eval_times:
             K = int(max(np.searchsorted(b.node_time, te + 1e-9, side="right") - 1, 1))
             K = min(K, b.K)
-            cands = [self.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
+            cands = [rigid_start(self, K)] + [self.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
             if prev is not None:
                 px, pK = prev
                 xw = self.initial(0.0, K, px[pK + 1], px[pK + 2])

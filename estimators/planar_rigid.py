@@ -8,9 +8,6 @@ b_x under its prior is closed form, so the cost profile over ψ_0 takes O(K) onc
 it is evaluated on a grid and refined by a bounded scalar minimisation on the best cell. Its minimum
 starts the full problem (``planar.PlanarProblem.solve``) near the global minimum, with no multi-start
 round the circle.
-
-Not used by ``lm`` yet: switching changes lm's code fingerprint, and with it every row of the paper
-report (benchmarks/RESULTS.md says what it would save).
 """
 
 from __future__ import annotations
