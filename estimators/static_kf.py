@@ -1,0 +1,60 @@
+"""``static-kf``: a Kalman filter that is told the platform does not turn (a zero angular-rate update).
+
+The declared-static model (``static_model``): the gyros measure the Earth rate and their bias directly,
+the accelerometers the tilt and their bias, each bin a measurement of one fixed attitude, up to a
+declared sway of ``sway_deg`` (1σ per axis at each bin node). filterpy's KalmanFilter over bins of
+``bin_s``, the attitude error folded into the nominal after each update; the first nominal from the
+first ``static_model.START_S`` seconds (levelled mean gyro, as ``coarse``). Online: each answer uses the
+data up to its time. Judged against the known-rotation bound: it assumes what that bound assumes.
+When the integrated gyro shows a turn (``StaticModel.moved``) the answer is "unknown".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import params as P
+from .base import Estimate, EstimateBuilder, Estimator, Problem
+from .preintegration import preintegrate
+from .static_model import StaticFilter, StaticModel, check_triads
+
+SWAY_DEG = P.Interval(0.0, 10.0, unit="deg")
+
+
+class StaticKF(Estimator):
+    name = "static-kf"
+    version = "1.0"
+    models = ("spatial",)
+    summary = "declared-static Kalman filter (filterpy): zero angular-rate update, gyro and accelerometer biases, an optional declared sway"
+    online = True
+    family = "filter"
+    assumes = ("static",)
+    param_constraints = {"bin_s": P.BIN_S, "sway_deg": SWAY_DEG}
+    expected_failures = {"rotating": "told the platform does not turn: a turn is read as Earth rate (a turn it sees is answered as unknown)"}
+
+    def __init__(self, *, bin_s=1.0, sway_deg=0.0):
+        self.bin_s = bin_s  # Kalman step (s)
+        self.sway_deg = sway_deg  # declared sway, 1σ per axis at each bin node (deg)
+
+    def _align(self, problem: Problem) -> Estimate:
+        check_triads(problem.record)
+        model = static_model(problem, self.bin_s, self.sway_deg)
+        nodes = eval_nodes(model, problem.eval_times)
+        f = StaticFilter(model, model.start_attitude(model.start_bins(int(nodes[0]))))
+        out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s, "sway_deg": self.sway_deg})
+        for K in nodes:
+            f.advance(int(K))
+            out.add(*f.answer(model.moved(int(K))))
+        return out.build()
+
+
+def static_model(problem: Problem, bin_s: float, sway_deg: float) -> StaticModel:
+    sensor = problem.sensor
+    bins = preintegrate(problem.record, bin_s, gyro_noise_density=np.asarray(sensor.gyro.noise_density, dtype=float), accel_noise_density=np.asarray(sensor.accel.noise_density, dtype=float))
+    return StaticModel(bins, problem.latitude, sensor, np.radians(sway_deg))
+
+
+def eval_nodes(model: StaticModel, eval_times) -> np.ndarray:
+    """The last bin node at or before each evaluation time (at least node 1)."""
+    b = model.bins
+    return np.clip(np.searchsorted(b.node_time, np.asarray(eval_times, dtype=float) + 1e-9, side="right") - 1, 1, b.K)
