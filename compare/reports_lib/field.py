@@ -94,6 +94,9 @@ def render(R):
                 a.errorbar(x, y, yerr=np.where(np.isfinite(err), err, 0), fmt="o-", color=c, ms=3, lw=1.1, capsize=2, elinewidth=0.7, label=e)
             bb = ref.groupby("t_s")[bcol].mean()
             a.plot(minutes(bb.index), bb.values, "k--", lw=2, label="Cramér–Rao bound")
+            kb = s[s["estimator"].isin(statics)].groupby("t_s")[bcol].mean()
+            if len(kb):
+                a.plot(minutes(kb.index), kb.values, "k:", lw=1.5, label="bound, platform known not to turn")
             if off:
                 a.text(0.02, 0.02, "off scale: " + ", ".join(off), transform=a.transAxes, fontsize=7, va="bottom")
             a.set_xscale("log")
@@ -196,8 +199,18 @@ def render(R):
         parts = []
         for cid in order:
             g = frames[cid][(frames[cid]["estimator"] == c) & (frames[cid]["t_s"] == T)]
-            parts.append(f"{fmt(rms(g['initial_heading_err_deg']))}° RMS with a median σ of {fmt(float(np.median(g['initial_heading_sigma_deg'])))}° on {names.get(cid, cid)}")
-        items.append(f"{c} assumes a static platform: {'; '.join(parts)}. Where its σ is that of a uniform heading (≈ 104°) it is saying that it cannot align there.")
+            L = end[end["motion"] == cid]
+            unaided = L[~L["estimator"].isin(statics)]
+            best = _best(unaided, ests)
+            known = rms_bound(g["bound_initial_deg"])
+            part = f"{names.get(cid, cid)}: {fmt(rms(g['initial_heading_err_deg']))}° RMS, median σ {fmt(float(np.median(g['initial_heading_sigma_deg'])))}°, against the known-rotation bound {fmt(known)}°"
+            if best is not None:
+                part += f" (the unaided bound {fmt(best['bound_initial_deg'])}°, the best unaided estimator {best['estimator']} {fmt(best['rms_initial_deg'])}°)"
+            parts.append(part)
+        items.append(
+            f"{c} is told the platform does not turn, and is judged against the bound of a platform known not to turn — {'; '.join(parts)}. "
+            "The ratio of the two bounds is what the declaration can buy; where its σ is that of a uniform heading (≈ 104°) it saw a turn and says it cannot align."
+        )
     R.bullets(items)
 
 
