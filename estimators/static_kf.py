@@ -6,7 +6,8 @@ declared sway of ``sway_deg`` (1σ per axis at each bin node). filterpy's Kalman
 ``bin_s``, the attitude error folded into the nominal after each update; the first nominal from the
 first ``static_model.START_S`` seconds (levelled mean gyro, as ``coarse``). Online: each answer uses the
 data up to its time. Judged against the known-rotation bound: it assumes what that bound assumes.
-When the integrated gyro shows a turn (``StaticModel.moved``) the answer is "unknown".
+When the integrated gyro shows a turn (``StaticModel.moved``) the answer is "unknown". Streamed by
+``static_follower`` (``align --follow``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,12 @@ class StaticKF(Estimator):
             out.add(*f.answer(model.moved(int(K))))
         return out.build()
 
+    def follower(self, latitude: float, sensor, first):
+        """The same pass fed as a stream delivers bins (``static_follower``)."""
+        from .static_follower import StaticFollower
+
+        return StaticFollower(self, latitude, sensor, first)
+
 
 def static_model(problem: Problem, bin_s: float, sway_deg: float) -> StaticModel:
     sensor = problem.sensor
@@ -56,5 +63,4 @@ def static_model(problem: Problem, bin_s: float, sway_deg: float) -> StaticModel
 
 def eval_nodes(model: StaticModel, eval_times) -> np.ndarray:
     """The last bin node at or before each evaluation time (at least node 1)."""
-    b = model.bins
-    return np.clip(np.searchsorted(b.node_time, np.asarray(eval_times, dtype=float) + 1e-9, side="right") - 1, 1, b.K)
+    return np.clip(np.searchsorted(model.node_time, np.asarray(eval_times, dtype=float) + 1e-9, side="right") - 1, 1, model.K)

@@ -45,13 +45,13 @@ class StaticModel:
     """The declared-static model over ``bins`` (which must carry the levelling summaries)."""
 
     def __init__(self, bins: Bins, latitude: float, sensor, sway_sigma: float = 0.0):
-        if bins.up is None:
-            raise ValueError("the declared-static model needs the accelerometer summaries (preintegrate with levelling)")
-        self.bins = bins
+        self.node_time = np.array(bins.node_time[:1], dtype=float)
+        self.dt, self.phi, self.cov = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))
+        self.up, self.up_sigma = np.zeros((0, 3)), np.zeros(0)
+        self.append(bins)
         self.omega = earth_rate_ned(latitude)
         self.g = normal_gravity(latitude)
         self.sway = float(sway_sigma)
-        self.phi = so3_log(bins.dR)  # (K, 3) rad
         self.bias = BiasModel.from_triad(sensor.gyro)
         self.with_c = self.bias.has_turn_on_state
         self.accel_bias_sigma = np.asarray(sensor.accel.bias_sigma, dtype=float)
@@ -71,22 +71,35 @@ class StaticModel:
         self.n = i
         self._transitions = {}
 
+    def append(self, bins: Bins) -> None:
+        """Take in the bins that follow (a stream's; their node 0 is the last node held)."""
+        if bins.up is None:
+            raise ValueError("the declared-static model needs the accelerometer summaries (preintegrate with levelling)")
+        self.node_time = np.concatenate([self.node_time, bins.node_time[1:]])
+        self.dt = np.concatenate([self.dt, bins.dt])
+        self.phi = np.concatenate([self.phi, so3_log(bins.dR)])  # (K, 3) rad, the gyros' rotation vector per bin
+        self.cov = np.concatenate([self.cov, bins.cov])
+        self.up = np.concatenate([self.up, bins.up])
+        self.up_sigma = np.concatenate([self.up_sigma, bins.up_sigma])
+
+    @property
+    def K(self) -> int:
+        return int(self.dt.size)
+
     # --- the first nominal attitude -------------------------------------------------------------
     def start_attitude(self, K: int) -> np.ndarray:
         """C_nb from bins 0..K−1: roll and pitch from the mean "up", heading from the levelled mean gyro."""
-        b = self.bins
-        K = max(1, min(K, b.K))
-        up = np.mean(b.up[:K], axis=0)
+        K = max(1, min(K, self.K))
+        up = np.mean(self.up[:K], axis=0)
         roll, pitch = level_from_specific_force(up)
         C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))
-        w = C_lev @ (self.phi[:K].sum(axis=0) / b.dt[:K].sum())
+        w = C_lev @ (self.phi[:K].sum(axis=0) / self.dt[:K].sum())
         return quat_to_matrix(quat_from_euler_zyx(roll, pitch, float(np.arctan2(-w[1], w[0]))))
 
     def start_bins(self, first_eval_node: int) -> int:
         """How many bins give the first nominal: ``START_S`` of data, never beyond the first answer."""
-        b = self.bins
-        k = int(np.searchsorted(b.node_time, b.node_time[0] + START_S - 1e-9))
-        return int(max(1, min(k, first_eval_node, b.K)))
+        k = int(np.searchsorted(self.node_time, self.node_time[0] + START_S - 1e-9))
+        return int(max(1, min(k, first_eval_node, self.K)))
 
     # --- the filter ------------------------------------------------------------------------------
     def prior(self, theta_mean=None) -> tuple[np.ndarray, np.ndarray]:
@@ -127,11 +140,9 @@ class StaticModel:
         self._transitions[dt] = F, Q
         return F, Q
 
-    def measurements(self, C_hat: np.ndarray):
-        """Bin k's measurement z_k ≈ H(Δt_k)·x linearised at the nominal ``C_hat``, for every bin:
-        (z (K, 5), H as a function of Δt, R (K, 5, 5)). Rows 0–2: the gyro rotation vector less the
-        nominal's Earth rate (rad); rows 3–4: "up" across gravity."""
-        b = self.bins
+    def jacobian(self, C_hat: np.ndarray):
+        """H(Δt) of a bin of length Δt linearised at the nominal ``C_hat`` (5 × n, cached per Δt), and the
+        basis E (3, 2) across the nominal's "up"."""
         u_hat = C_hat.T @ UP_N
         E = _across(u_hat)  # (3, 2)
         base = np.zeros((5, self.n))
@@ -152,11 +163,18 @@ class StaticModel:
                 cache[dt] = h
             return cache[dt]
 
-        z = np.concatenate([self.phi - b.dt[:, None] * (C_hat.T @ self.omega), b.up @ E], axis=1)
-        R = np.zeros((b.K, 5, 5))
-        R[:, 0:3, 0:3] = b.cov
-        R[:, 3, 3] = R[:, 4, 4] = b.up_sigma**2
-        return z, H, R
+        return H, E
+
+    def measurements(self, C_hat: np.ndarray, E: np.ndarray, k0: int, k1: int):
+        """Bins k0..k1−1's measurements z_k ≈ H(Δt_k)·x linearised at the nominal ``C_hat``: (z (n, 5),
+        R (n, 5, 5)). Rows 0–2: the gyro rotation vector less the nominal's Earth rate (rad); rows 3–4:
+        "up" across gravity (E from ``jacobian``)."""
+        sl = slice(k0, k1)
+        z = np.concatenate([self.phi[sl] - self.dt[sl, None] * (C_hat.T @ self.omega), self.up[sl] @ E], axis=1)
+        R = np.zeros((z.shape[0], 5, 5))
+        R[:, 0:3, 0:3] = self.cov[sl]
+        R[:, 3, 3] = R[:, 4, 4] = self.up_sigma[sl] ** 2
+        return z, R
 
     # --- answers ---------------------------------------------------------------------------------
     def answer(self, C_hat: np.ndarray, x: np.ndarray, P: np.ndarray, motion: bool):
@@ -183,11 +201,10 @@ class StaticModel:
         """True when bins 0..K−1 contradict the declaration: the integrated gyro wanders from its
         mean-rate line by more than ``MOTION_LIMIT_RAD`` or ``MOTION_NOISE_SIGMAS`` × its noise and sway,
         or its mean rate exceeds the Earth rate by that many σ of the bias, noise and sway."""
-        b = self.bins
         if K < 2:
             return False
         cum = np.cumsum(self.phi[:K], axis=0)
-        t = np.cumsum(b.dt[:K])
+        t = np.cumsum(self.dt[:K])
         T = float(t[-1])
         wander = float(np.max(np.linalg.norm(cum - np.outer(t / T, cum[-1]), axis=1)))
         noise = float(np.max(self.arw)) * np.sqrt(T) + np.sqrt(2.0) * self.sway
@@ -224,19 +241,21 @@ class StaticFilter:
         from filterpy.kalman import KalmanFilter
 
         self.model, self.C_hat = model, np.array(C_hat, dtype=float)
-        self.z, self.H, self.R = model.measurements(self.C_hat)
+        self.H, self.E = model.jacobian(self.C_hat)
         self.kf = KalmanFilter(dim_x=model.n, dim_z=5)
         self.kf.x, self.kf.P = model.prior(theta_mean)
         self.k = 0  # the node the filter stands at: bins 0..k−1 are in
 
     def advance(self, K: int) -> None:
-        m, kf, dt = self.model, self.kf, self.model.bins.dt
-        while self.k < K:
-            k = self.k
-            kf.update(self.z[k], R=self.R[k], H=self.H(float(dt[k])))
-            kf.F, kf.Q = m.transition(float(dt[k]))
+        m, kf = self.model, self.kf
+        if K <= self.k:
+            return
+        z, R = m.measurements(self.C_hat, self.E, self.k, K)
+        for i, dt in enumerate(m.dt[self.k : K]):
+            kf.update(z[i], R=R[i], H=self.H(float(dt)))
+            kf.F, kf.Q = m.transition(float(dt))
             kf.predict()
-            self.k += 1
+        self.k = K
 
     def answer(self, motion: bool):
         return self.model.answer(self.C_hat, self.kf.x, self.kf.P, motion)

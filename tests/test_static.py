@@ -161,3 +161,31 @@ def test_needs_both_triads():
     for est in (StaticMAP(), StaticKF()):
         with pytest.raises(UnsupportedInput, match="triad"):
             est.align(cut, tr.latitude, tr.sensor.prior())
+
+
+def test_streamed_filter_is_the_batch_run():
+    """static-kf fed in irregular chunks answers, at each moment, as the batch run on the same prefix
+    (before the first 10 s too, where the nominal comes from the data so far)."""
+    from northbench.estimators.streaming import make_follower
+
+    rec, tr = _static(11, "navigation", 90.0)
+    s = tr.sensor.prior()
+
+    def part(a, b):
+        return ImuRecord(rec.time[a:b], rec.gyro[a:b], rec.accel[a:b], rec.gyro_axes, rec.accel_axes, dict(rec.meta))
+
+    rng = np.random.default_rng(3)
+    i = 150
+    f = make_follower(StaticKF(), tr.latitude, s, part(0, i))
+    compared = 0
+    while i < rec.n:
+        j = min(rec.n, i + int(rng.integers(50, 900)))
+        f.push(part(i, j))
+        snap = f.snapshot()
+        k = int(np.searchsorted(rec.time, snap.time + 1e-9))
+        b = StaticKF().align(part(0, k), tr.latitude, s)
+        assert abs(float(wrap_angle(snap.initial_heading - b.initial_heading[-1]))) <= 1e-9 * b.initial_heading_sigma[-1] + 1e-12
+        assert snap.initial_heading_sigma == pytest.approx(b.initial_heading_sigma[-1], rel=1e-9)
+        compared += 1
+        i = j
+    assert compared > 10
