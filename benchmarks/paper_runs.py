@@ -1,16 +1,13 @@
 """Cost of one run of each of the paper report's estimator configurations, and of the whole report.
 
-    python benchmarks/paper_runs.py [--against DIR [--against-python PY]] [--repeat 3] [--skip-fine-spatial] [--with-next]
+    python benchmarks/paper_runs.py [--against DIR [--against-python PY]] [--repeat 3] [--skip-fine-spatial]
 
 One 10-min, 100-Hz random-yaw record (the paper's scenario, σ = 3°/h) per model; each configuration of
 reports/paper.toml aligned at its five evaluation times, best of ``--repeat``. With ``--against DIR``
 (another checkout, e.g. a worktree of an earlier commit) each configuration is timed in that tree too,
 alternately in fresh interpreters, and the ratio printed. The last line multiplies by the runs of
-reports/paper.toml — as it asks, and at 500 runs per point everywhere — for the estimator CPU time of
-a render from an empty store (generation and bounds come on top: ~0.05 s a unit). ``--with-next``
-times this tree's lm as it would run with the two changes that wait for the paper's re-render:
-``levenberg.optimize`` (first λ 1e-10) in place of gtsam's optimiser, and the planar rigid start
-(benchmarks/planar_start.py) in place of the multi-start.
+reports/paper.toml (500 runs per point on every curve) for the estimator CPU time of a render from an
+empty store (generation and bounds come on top: ~0.05 s a unit).
 """
 
 from __future__ import annotations
@@ -30,37 +27,18 @@ CONFIGS = {
     "planar-1s-exact": ("xz", {"model": "planar", "bin_s": 1.0, "compensation": "exact"}, 3000),
     "planar-10s-zeroth": ("xz", {"model": "planar", "bin_s": 10.0, "compensation": "zeroth"}, 3000),
     "planar-10s-exact": ("xz", {"model": "planar", "bin_s": 10.0, "compensation": "exact"}, 3000),
-    "planar-0.1s-zeroth": ("xz", {"model": "planar", "bin_s": 0.1, "compensation": "zeroth", "starts": 2}, 3000),
-    "planar-0.1s-exact": ("xz", {"model": "planar", "bin_s": 0.1, "compensation": "exact", "starts": 2}, 500),
+    "planar-0.1s-zeroth": ("xz", {"model": "planar", "bin_s": 0.1, "compensation": "zeroth"}, 3000),
+    "planar-0.1s-exact": ("xz", {"model": "planar", "bin_s": 0.1, "compensation": "exact"}, 500),
     "spatial-1s-exact": ("xyz", {"bin_s": 1.0, "compensation": "exact"}, 3000),
     "spatial-10s-exact": ("xyz", {"bin_s": 10.0, "compensation": "exact"}, 3000),
-    "spatial-1s-zeroth": ("xyz", {"bin_s": 1.0, "compensation": "zeroth"}, 1200),
-    "spatial-10s-zeroth": ("xyz", {"bin_s": 10.0, "compensation": "zeroth"}, 1200),
-    "spatial-0.1s-exact": ("xyz", {"bin_s": 0.1, "compensation": "exact"}, 48),
+    "spatial-1s-zeroth": ("xyz", {"bin_s": 1.0, "compensation": "zeroth"}, 3000),
+    "spatial-10s-zeroth": ("xyz", {"bin_s": 10.0, "compensation": "zeroth"}, 3000),
+    "spatial-0.1s-exact": ("xyz", {"bin_s": 0.1, "compensation": "exact"}, 500),
 }
-AT_500 = {"planar-0.1s-exact": 500, "spatial-1s-zeroth": 3000, "spatial-10s-zeroth": 3000, "spatial-0.1s-exact": 500}
 
 INNER = r"""
 import json, sys, time
 axes, params, repeat, namespaced = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
-if len(sys.argv) > 5 and sys.argv[5] == "next":
-    import types
-    import northbench.estimators.lm as lmmod
-    from northbench.estimators.levenberg import optimize
-    from northbench.estimators.planar import PlanarProblem
-    sys.path.insert(0, "benchmarks")
-    from planar_start import solve_batch_rigid
-
-    class _Optimizer:
-        def __init__(self, graph, values, p):
-            p.setlambdaInitial(1e-10)
-            self.args = (graph, values, p)
-
-        def optimize(self):
-            return optimize(*self.args)[0]
-
-    lmmod.gtsam = types.SimpleNamespace(LevenbergMarquardtOptimizer=_Optimizer)
-    PlanarProblem.solve_batch = solve_batch_rigid
 if namespaced:
     from northbench.scenarios import ScenarioSpec, generate
     from northbench.estimators.registry import make
@@ -79,10 +57,10 @@ print(best)
 """
 
 
-def _time(tree: Path, axes: str, params: dict, repeat: int, python: str = sys.executable, next_: bool = False) -> float:
+def _time(tree: Path, axes: str, params: dict, repeat: int, python: str = sys.executable) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     namespaced = "1" if (tree / "northbench" / "__init__.py").is_file() else "0"
-    r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced] + (["next"] if next_ else []), cwd=tree, env=env, capture_output=True, text=True, check=True)
+    r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced], cwd=tree, env=env, capture_output=True, text=True, check=True)
     return float(r.stdout.strip().splitlines()[-1])
 
 
@@ -92,26 +70,23 @@ def main(argv=None) -> int:
     p.add_argument("--against-python", default=sys.executable, help="the interpreter of the other tree's environment (its own installed entry points)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--skip-fine-spatial", action="store_true", help="leave out spatial-0.1s-exact (~20 s a run)")
-    p.add_argument("--with-next", action="store_true", help="this tree's lm with levenberg.optimize and the planar rigid start")
     a = p.parse_args(argv)
     trees = [("this tree", ROOT)] + ([("against", a.against.resolve())] if a.against else [])
     print(f"{'configuration':<20}" + "".join(f"{n:>12}" for n, _ in trees) + ("     ratio" if a.against else ""))
     total = {n: 0.0 for n, _ in trees}
-    total500 = {n: 0.0 for n, _ in trees}
     for label, (axes, params, runs) in CONFIGS.items():
         if a.skip_fine_spatial and label == "spatial-0.1s-exact":
             continue
         t = {}
         for name, tree in trees:  # alternately, per configuration
-            t[name] = _time(tree, axes, params, a.repeat, a.against_python if name == "against" else sys.executable, a.with_next and name == "this tree")
+            t[name] = _time(tree, axes, params, a.repeat, a.against_python if name == "against" else sys.executable)
             total[name] += t[name] * runs
-            total500[name] += t[name] * AT_500.get(label, runs)
         row = f"{label:<20}" + "".join(f"{t[n]:>10.3f} s" for n, _ in trees)
         if a.against:
             row += f"   {t['this tree'] / t['against']:>6.2f}x"
         print(row, flush=True)
     for name, _ in trees:
-        print(f"{name}: paper as specified ≈ {total[name]:.0f} CPU-s of estimator time; at 500 runs per point everywhere ≈ {total500[name]:.0f} CPU-s")
+        print(f"{name}: the paper as specified (500 runs per point) ≈ {total[name]:.0f} CPU-s of estimator time")
     return 0
 
 

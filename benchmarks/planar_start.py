@@ -1,12 +1,12 @@
-"""What the rigid global start (estimators.planar_rigid) would save the planar smoother.
+"""What the rigid global start (estimators.planar_rigid, lm ≥ 1.5) saves the planar smoother.
 
     python benchmarks/planar_start.py [--runs 6] [--sigma 3]
 
 On the paper's planar scenario (random yaw, bandwidth 5, gyros x and z, 10 min at 100 Hz, evaluation at
 30, 60, 120, 300 and 600 s), each configuration of reports/paper.toml's planar curves is solved twice on
-the same records: as ``lm`` does it today (``starts`` headings round the circle plus the warm start from
-the previous evaluation time, the lowest cost kept) and from the rigid reduction's global minimum plus
-the same warm start. Prints the time of each, their ratio, and the largest difference of the initial
+the same records: as ``lm`` did it before 1.5 (four headings round the circle, two at 0.1-s bins, plus
+the warm start from the previous evaluation time, the lowest cost kept) and as it does now, from the
+rigid reduction's global minimum plus the same warm start. Prints the time of each, their ratio, and the largest difference of the initial
 heading and of the cost at the minimum (equal minima: a difference of rounding).
 """
 
@@ -53,21 +53,6 @@ def solve(pp: PlanarProblem, starts: int | None, times=TIMES, report=None):
         if report is not None:
             report(best, K)
     return out
-
-
-def solve_batch_rigid(pp: PlanarProblem, starts: int):
-    """``PlanarProblem.solve_batch`` with the rigid start in place of the ``starts`` cold starts: the same
-    Estimate (benchmarks/paper_runs.py --with-next times lm with it)."""
-    from northbench.estimators.base import EstimateBuilder
-
-    out = EstimateBuilder(pp.problem.eval_times, {"compensation": pp.compensation, "model": "planar"})
-
-    def report(x, K):
-        s0, sK, sbx, sbz = pp.covariance_terms(x, K)
-        out.add(x[K], sK, x[0], s0, [x[K + 1], 0.0, x[K + 2]], [sbx, np.inf, sbz])
-
-    solve(pp, None, list(pp.problem.eval_times), report)
-    return out.build()
 
 
 def main(argv=None) -> int:
