@@ -40,7 +40,7 @@ from .rigid import RigidProblem
 from .spatial_graph import A, B, R, SpatialFactors
 
 
-FIRST_LAMBDA = 1e-10  # the first damping λ of each spatial solve (benchmarks/RESULTS.md: paper_runs --with-next)
+FIRST_LAMBDA = 1e-10  # the first damping λ of each spatial solve (benchmarks/RESULTS.md, "lm with the two changes")
 
 
 class LevenbergMarquardt(Estimator):
