@@ -13,7 +13,7 @@ import numpy as np
 from northbench.scenarios.geometry import wrap_angle
 
 from .preintegration import preintegrate
-from .static_model import StaticFilter, StaticModel, check_triads
+from .static_model import OnlineFilter, StaticModel, check_triads
 from .streaming import BinStream, Follower, Snapshot
 
 
@@ -40,7 +40,7 @@ class StaticFollower(Follower):
             self.model.append(bins)
         m = self.model
         if self.filter is None and m.start_bins(m.K) < m.K:  # START_S of data are in
-            self.filter = StaticFilter(m, m.start_attitude(m.start_bins(m.K)))
+            self.filter = OnlineFilter(m, m.start_attitude(m.start_bins(m.K)))
         if self.filter is not None:
             self.filter.advance(m.K)
 
@@ -60,7 +60,7 @@ class StaticFollower(Follower):
             return None
         f = self.filter
         if f is None:  # before START_S: the batch run on this prefix starts from all of it
-            f = StaticFilter(m, m.start_attitude(m.K))
+            f = OnlineFilter(m, m.start_attitude(m.K))
             f.advance(m.K)
         h, s, h0, s0, b, bs = f.answer(m.moved(m.K))
         return Snapshot(float(m.node_time[m.K]), float(wrap_angle(h)), s, float(wrap_angle(h0)), s0, np.asarray(b, dtype=float), np.asarray(bs, dtype=float), {})

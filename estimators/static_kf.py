@@ -3,8 +3,9 @@
 The declared-static model (``static_model``): the gyros measure the Earth rate and their bias directly,
 the accelerometers the tilt and their bias, each bin a measurement of one fixed attitude, up to a
 declared sway of ``sway_deg`` (1σ per axis at each bin node). filterpy's KalmanFilter over bins of
-``bin_s``, the attitude error folded into the nominal after each update; the first nominal from the
-first ``static_model.START_S`` seconds (levelled mean gyro, as ``coarse``). Online: each answer uses the
+``bin_s``, linearised at a nominal attitude: the first from the first ``static_model.START_S`` seconds
+(levelled mean gyro, as ``coarse``), then wherever its estimate has moved far from it
+(``static_model.OnlineFilter``). Online: each answer uses the
 data up to its time. Judged against the known-rotation bound: it assumes what that bound assumes.
 When the integrated gyro shows a turn (``StaticModel.moved``) the answer is "unknown". Streamed by
 ``static_follower`` (``align --follow``).
@@ -17,7 +18,7 @@ import numpy as np
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 from .preintegration import preintegrate
-from .static_model import StaticFilter, StaticModel, check_triads
+from .static_model import OnlineFilter, StaticModel, check_triads
 
 SWAY_DEG = P.Interval(0.0, 10.0, unit="deg")
 
@@ -41,11 +42,12 @@ class StaticKF(Estimator):
         check_triads(problem.record)
         model = static_model(problem, self.bin_s, self.sway_deg)
         nodes = eval_nodes(model, problem.eval_times)
-        f = StaticFilter(model, model.start_attitude(model.start_bins(int(nodes[0]))))
+        f = OnlineFilter(model, model.start_attitude(model.start_bins(int(nodes[0]))))
         out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s, "sway_deg": self.sway_deg})
         for K in nodes:
             f.advance(int(K))
             out.add(*f.answer(model.moved(int(K))))
+        out.info["reruns"] = f.reruns
         return out.build()
 
     def follower(self, latitude: float, sensor, first):

@@ -39,6 +39,8 @@ TILT_PRIOR_SIGMA = 0.1  # rad: the loose prior of the nominal's tilt error (the 
 START_S = 10.0  # s of data that give the first nominal attitude (levelled mean gyro, as ``coarse``)
 MOTION_LIMIT_RAD = np.radians(0.5)  # the integrated gyro may not wander further from its mean-rate line...
 MOTION_NOISE_SIGMAS = 6.0  # ... nor more than this many σ of its noise and the declared sway
+RELINEARISE_RAD = 0.01  # the filter re-runs its pass at its own estimate once that is this far from its nominal...
+RELINEARISE_GROWTH = 0.25  # ... and the data have grown by this fraction since the last re-run
 
 
 class StaticModel:
@@ -259,3 +261,37 @@ class StaticFilter:
 
     def answer(self, motion: bool):
         return self.model.answer(self.C_hat, self.kf.x, self.kf.P, motion)
+
+
+class OnlineFilter:
+    """``static-kf``'s filter: a ``StaticFilter`` pass that, after any bin node where its estimate has
+    moved ``RELINEARISE_RAD`` from its nominal (and the data have grown by ``RELINEARISE_GROWTH`` since
+    the last re-run, so that the re-runs cost O(K) in all), re-runs the pass over the bins so far
+    linearised at that estimate, the prior held where the first nominal put it. A nominal from the first
+    seconds of a swaying base can be anywhere round the circle; one pass linearised there would stay
+    wrong. The re-runs depend only on the data up to each node, so a stream answers as the batch run
+    on the same prefix does."""
+
+    def __init__(self, model: StaticModel, C_start: np.ndarray):
+        self.model, self.C_start = model, np.array(C_start, dtype=float)
+        self.f = StaticFilter(model, self.C_start)
+        self.k_rerun = 0
+        self.reruns = 0
+
+    @property
+    def k(self) -> int:
+        return self.f.k
+
+    def advance(self, K: int) -> None:
+        while self.f.k < K:
+            self.f.advance(self.f.k + 1)
+            k = self.f.k
+            step = self.f.kf.x[self.model.TH]
+            if float(np.linalg.norm(step)) > RELINEARISE_RAD and k - self.k_rerun >= RELINEARISE_GROWTH * self.k_rerun:
+                C = exp1(step) @ self.f.C_hat
+                self.f = StaticFilter(self.model, C, theta_mean=theta_between(C, self.C_start))
+                self.f.advance(k)
+                self.k_rerun, self.reruns = k, self.reruns + 1
+
+    def answer(self, motion: bool):
+        return self.f.answer(motion)

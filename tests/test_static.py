@@ -148,11 +148,16 @@ def test_declaring_sway_costs_and_a_turn_is_unknown():
 
 
 def test_a_declared_sway_covers_a_moored_ship():
-    """The sway motion (roll ±5°, pitch ±2°, yaw ±1°) declared as its RMS, 3.5°: the error within 4σ."""
+    """The sway motion (roll ±5°, pitch ±2°, yaw ±1°) declared as its RMS, 3.5°: the error within 4σ.
+    The first 10 s's mean gyro is mostly sway, so the filter's first nominal may be anywhere round the
+    circle: it must re-linearise its way to the answer the MAP gets."""
     rec, tr = generate(ScenarioSpec(motion="sway", grade="tactical", duration_s=300, rate_hz=100, latitude_deg=40), 9)
-    e = StaticMAP(sway_deg=3.5, bin_s=10.0).align(rec, tr.latitude, tr.sensor.prior(), [300.0])
-    assert np.isfinite(e.initial_heading_sigma[0]) and e.initial_heading_sigma[0] < np.radians(20.0)
-    assert abs(float(wrap_angle(e.initial_heading[0] - tr.heading0))) < 4.0 * e.initial_heading_sigma[0]
+    a = StaticMAP(sway_deg=3.5, bin_s=10.0).align(rec, tr.latitude, tr.sensor.prior(), [300.0])
+    b = StaticKF(sway_deg=3.5, bin_s=10.0).align(rec, tr.latitude, tr.sensor.prior(), [300.0])
+    for e in (a, b):
+        assert np.isfinite(e.initial_heading_sigma[0]) and e.initial_heading_sigma[0] < np.radians(20.0)
+        assert abs(float(wrap_angle(e.initial_heading[0] - tr.heading0))) < 4.0 * e.initial_heading_sigma[0]
+    assert abs(float(wrap_angle(a.initial_heading[0] - b.initial_heading[0]))) < 0.05 * a.initial_heading_sigma[0]
 
 
 def test_needs_both_triads():
