@@ -46,6 +46,9 @@ class StaticMAP(Estimator):
         C_lin = C_prior
         out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s, "sway_deg": self.sway_deg})
         for K in nodes:
+            if model.moved(int(K)):  # the data contradict the declaration: nothing to solve
+                out.add(*StaticFilter(model, C_lin).answer(True))
+                continue
             for it in range(self.max_iterations):
                 f = StaticFilter(model, C_lin, theta_mean=theta_between(C_lin, C_prior))
                 f.advance(int(K))
