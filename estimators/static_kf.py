@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from northbench.scenarios.geometry import node_at
+
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 from .preintegration import preintegrate
@@ -41,7 +43,7 @@ class StaticKF(Estimator):
     def _align(self, problem: Problem) -> Estimate:
         check_triads(problem.record)
         model = static_model(problem, self.bin_s, self.sway_deg)
-        nodes = eval_nodes(model, problem.eval_times)
+        nodes = node_at(model.node_time, problem.eval_times, first=1)
         f = OnlineFilter(model, model.start_attitude(model.start_bins(int(nodes[0]))))
         out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s, "sway_deg": self.sway_deg})
         for K in nodes:
@@ -62,7 +64,3 @@ def static_model(problem: Problem, bin_s: float, sway_deg: float) -> StaticModel
     bins = preintegrate(problem.record, bin_s, gyro_noise_density=np.asarray(sensor.gyro.noise_density, dtype=float), accel_noise_density=np.asarray(sensor.accel.noise_density, dtype=float))
     return StaticModel(bins, problem.latitude, sensor, np.radians(sway_deg))
 
-
-def eval_nodes(model: StaticModel, eval_times) -> np.ndarray:
-    """The last bin node at or before each evaluation time (at least node 1)."""
-    return np.clip(np.searchsorted(model.node_time, np.asarray(eval_times, dtype=float) + 1e-9, side="right") - 1, 1, model.K)

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from northbench.scenarios.geometry import exp1
+from northbench.scenarios.geometry import exp1, node_at
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
-from .static_kf import SWAY_DEG, eval_nodes, static_model
+from .static_kf import SWAY_DEG, static_model
 from .static_model import StaticFilter, check_triads, theta_between
 
 TOLERANCE_RAD = 1e-9
@@ -41,7 +41,7 @@ class StaticMAP(Estimator):
     def _align(self, problem: Problem) -> Estimate:
         check_triads(problem.record)
         model = static_model(problem, self.bin_s, self.sway_deg)
-        nodes = eval_nodes(model, problem.eval_times)
+        nodes = node_at(model.node_time, problem.eval_times, first=1)
         C_prior = model.start_attitude(model.start_bins(int(nodes[0])))
         C_lin = C_prior
         out = EstimateBuilder(problem.eval_times, {"bin_s": self.bin_s, "sway_deg": self.sway_deg})
