@@ -291,7 +291,8 @@ def export_tree(repo: Path, rev: str, dest: Path) -> str:
         subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, *PROJECT, "northbench", "pyproject.toml"], stdout=buf, check=True)
         buf.seek(0)
         with tarfile.open(fileobj=buf) as tar:
-            tar.extractall(dest, filter="data")
+            # the "data" filter where this Python has it (3.11.4 on); the archive is git's own of this repository
+            tar.extractall(dest, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     return commit
 
 
