@@ -12,8 +12,7 @@ import numpy as np
 
 from northbench.scenarios.geometry import wrap_angle
 
-from .preintegration import preintegrate
-from .static_model import OnlineFilter, StaticModel, check_triads
+from .static_model import OnlineFilter, StaticModel, check_triads, static_bins
 from .streaming import BinStream, Follower, Snapshot
 
 
@@ -27,8 +26,7 @@ class StaticFollower(Follower):
         self._advance()
 
     def _preintegrate(self, record):
-        s = self.sensor
-        return preintegrate(record, float(self.estimator.bin_s), gyro_noise_density=np.asarray(s.gyro.noise_density, dtype=float), accel_noise_density=np.asarray(s.accel.noise_density, dtype=float))
+        return static_bins(record, float(self.estimator.bin_s), self.sensor)
 
     def _advance(self, final: bool = False):
         bins = self.stream.take(self._preintegrate, final)

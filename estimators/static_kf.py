@@ -19,8 +19,7 @@ from northbench.scenarios.geometry import node_at
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
-from .preintegration import preintegrate
-from .static_model import OnlineFilter, StaticModel, check_triads
+from .static_model import OnlineFilter, StaticModel, check_triads, static_bins
 
 SWAY_DEG = P.Interval(0.0, 10.0, unit="deg")
 
@@ -60,7 +59,5 @@ class StaticKF(Estimator):
 
 
 def static_model(problem: Problem, bin_s: float, sway_deg: float) -> StaticModel:
-    sensor = problem.sensor
-    bins = preintegrate(problem.record, bin_s, gyro_noise_density=np.asarray(sensor.gyro.noise_density, dtype=float), accel_noise_density=np.asarray(sensor.accel.noise_density, dtype=float))
-    return StaticModel(bins, problem.latitude, sensor, np.radians(sway_deg))
+    return StaticModel(static_bins(problem.record, bin_s, problem.sensor), problem.latitude, problem.sensor, np.radians(sway_deg))
 

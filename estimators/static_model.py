@@ -32,7 +32,7 @@ from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, level_from_spec
 from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, exp1, quat_from_euler_zyx, quat_to_matrix, skew1, so3_log
 
 from .base import UnsupportedInput, heading_with_sigma
-from .preintegration import Bins
+from .preintegration import Bins, preintegrate
 
 UP_N = np.array([0.0, 0.0, -1.0])
 TILT_PRIOR_SIGMA = 0.1  # rad: the loose prior of the nominal's tilt error (the levelling pins it far tighter)
@@ -213,6 +213,11 @@ class StaticModel:
         # a steady turn keeps to the line: its mean rate is above what the Earth, bias and noise allow
         rate_limit = OMEGA_IE + MOTION_NOISE_SIGMAS * (float(np.linalg.norm(self.bias.turn_on_sigma)) + noise / T)
         return wander > max(MOTION_LIMIT_RAD, MOTION_NOISE_SIGMAS * noise) or float(np.linalg.norm(cum[-1])) / T > rate_limit
+
+
+def static_bins(record, bin_s: float, sensor) -> Bins:
+    """The record's bins with the sensor model's noise densities (the gyro covariance, the levelling σ)."""
+    return preintegrate(record, bin_s, gyro_noise_density=np.asarray(sensor.gyro.noise_density, dtype=float), accel_noise_density=np.asarray(sensor.accel.noise_density, dtype=float))
 
 
 def check_triads(record) -> None:
