@@ -1,7 +1,8 @@
 """Parsing an IMU log file (scenarios.logformat) into its named columns; any parser failure is a LogError.
 
-A CSV of bare names and plain numbers (the common case) is read with numpy by scenarios.logfields,
-bit for bit as pandas reads it, and pandas is not imported; anything else (quotes, a BOM, ragged rows,
+A CSV of bare names and plain numbers (the common case) is read by pyarrow's CSV reader, or where it
+declines by numpy (its C reader, else scenarios.logfields), bit for bit as pandas reads it, and pandas
+is not imported; anything else (quotes, a BOM, ragged rows,
 text in a number's place, Parquet) is read by pandas or pyarrow, which judge and name what is wrong.
 
 Also the cheap look at a large file's first rows and last row (``_prescan``), so that a wrong time unit
@@ -83,8 +84,11 @@ def _plain_csv(path, data: bytes | None) -> tuple[list[str], np.ndarray] | None:
 
 def _numbers_only(body: bytes, ncols: int) -> np.ndarray | None:
     """The rows of a CSV body that holds nothing but numbers in every field (no empty field, no NA
-    spelling, no '_'), by numpy's C reader; None for anything else. Its conversion is correctly
-    rounded, as pandas' is."""
+    spelling, no '_'), by pyarrow's reader or else numpy's C reader; None for anything else. Both
+    conversions are correctly rounded, as pandas' is."""
+    fast = _arrow_numbers(body, ncols)  # it refuses an empty field and '_' itself
+    if fast is not None:
+        return fast
     if b"_" in body or b",," in body or b",\n" in body or b"\n," in body or body.startswith(b","):
         return None
     try:
@@ -96,6 +100,39 @@ def _numbers_only(body: bytes, ncols: int) -> np.ndarray | None:
     if v.ndim != 2 or v.shape[1] != ncols or v.shape[0] == 0:
         return None
     return v
+
+
+def _arrow_numbers(body: bytes, ncols: int) -> np.ndarray | None:
+    """``_numbers_only`` by pyarrow's CSV reader: correctly rounded too, and several times faster than
+    numpy's on long decimals; None where it declines (spaces round a number, a blank field, a row of
+    another length, any text), which numpy's reader then judges."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    names = [f"c{j}" for j in range(ncols)]
+    try:
+        table = pcsv.read_csv(
+            pa.BufferReader(body),
+            read_options=pcsv.ReadOptions(column_names=names),
+            parse_options=pcsv.ParseOptions(quote_char=False, escape_char=False),
+            convert_options=pcsv.ConvertOptions(
+                column_types={n: pa.float64() for n in names}, null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False
+            ),
+        )
+    except (pa.ArrowException, ValueError):
+        return None
+    if table.num_columns != ncols or table.num_rows == 0:
+        return None
+    out = np.empty((table.num_rows, ncols))
+    for j, column in enumerate(table.columns):
+        at = 0
+        for chunk in column.chunks:  # the values buffer as it is: Array.to_numpy would import pandas
+            if chunk.null_count:
+                return None
+            n = len(chunk)
+            out[at : at + n, j] = np.frombuffer(chunk.buffers()[1], dtype=np.float64, count=n, offset=8 * chunk.offset)
+            at += n
+    return out
 
 
 def _read_table(path, fmt: str, data: bytes | None = None) -> tuple[list[str], Callable, int]:
