@@ -10,7 +10,6 @@ names. Removed in 0.3.0.
 from __future__ import annotations
 
 import importlib
-import importlib.abc
 import importlib.machinery
 import importlib.util
 import sys
@@ -21,8 +20,9 @@ PREFIX = "northbench."
 _warned: set[str] = set()
 
 
-class _Alias(importlib.abc.Loader):
-    """Loads an old name as the module of its new name (the same object)."""
+class _Alias:
+    """Loads an old name as the module of its new name (the same object). A loader and a finder are
+    protocols: ``importlib.abc``, which would cost every command ~10 ms of imports, is not needed."""
 
     def __init__(self, target: str):
         self.target = target
@@ -34,7 +34,7 @@ class _Alias(importlib.abc.Loader):
         pass
 
 
-class LegacyNames(importlib.abc.MetaPathFinder):
+class LegacyNames:
     def find_spec(self, fullname, path=None, target=None):
         top = fullname.split(".")[0]
         if top not in OLD:
