@@ -5,7 +5,8 @@
 The log (default: a 10-min, 100-Hz tactical 6°/s carousel, heading 30°, simulated into a temporary
 folder) is aligned by ``northbench align LOG --latitude 40 --grade tactical`` and by
 ``benchmarks/handwritten_gtsam.py`` (per-sample AHRS preintegration, batch LM, four starts), timed
-alternately as fresh interpreters, best of ``--repeat``; both answers are printed beside the times.
+alternately as fresh interpreters (bytecode cached, as in a user's shell: ``benchmarks.user_env``),
+best of ``--repeat``; both answers are printed beside the times.
 """
 
 from __future__ import annotations
@@ -18,11 +19,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from benchmarks import user_env  # noqa: E402
 
 
 def _run(cmd: list[str]) -> tuple[float, str]:
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    r = subprocess.run(cmd, capture_output=True, text=True, check=True, env=user_env())
     return time.perf_counter() - t0, r.stdout
 
 

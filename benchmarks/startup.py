@@ -2,7 +2,8 @@
 
     python benchmarks/startup.py [--against DIR [--against-python PY]] [--repeat 5] [--log LOG.csv]
 
-Each command is timed as a fresh interpreter (``python -m northbench ...``), best of ``--repeat``. With
+Each command is timed as a fresh interpreter (``python -m northbench ...``, bytecode cached as in a
+user's shell: ``benchmarks.user_env``), best of ``--repeat``. With
 ``--against DIR`` (another checkout, e.g. a worktree of an earlier commit) the two trees are timed
 alternately and the ratio is printed, so the machine's load drifts out of the comparison. ``--log``
 aligns that log with coarse (default: a 10-min 100-Hz static log simulated into a temporary folder).
@@ -11,7 +12,6 @@ aligns that log with coarse (default: a 10-min 100-Hz static log simulated into 
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -19,10 +19,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from benchmarks import user_env  # noqa: E402
 
 
 def _time(tree: Path, args: list[str], python: str = sys.executable) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = user_env(PYTHONPATH=str(tree))
     module = "northbench" if (tree / "northbench" / "__main__.py").is_file() else "compare.cli"  # trees before 0.2.0
     t0 = time.perf_counter()
     subprocess.run([python, "-m", module, *args], cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
