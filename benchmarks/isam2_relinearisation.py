@@ -1,6 +1,6 @@
 """isam2's relinearisation threshold: time and agreement with lm's MAP, side by side in one run.
 
-    python benchmarks/isam2_relinearisation.py [--seeds 8] [--thresholds 1e-3,5e-3]
+    python benchmarks/isam2_relinearisation.py [--seeds 8] [--thresholds 5e-3,1e-2,2e-2]
 
 On tactical 10-min carousel and random-yaw records (seeds 100…), each threshold's isam2 run is timed
 and its initial heading compared with lm's (|isam2 − lm| / lm's σ, mean and max); then one 1-h
@@ -25,7 +25,7 @@ from northbench.scenarios import ScenarioSpec, generate
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=8)
-    p.add_argument("--thresholds", default="1e-3,5e-3")
+    p.add_argument("--thresholds", default="5e-3,1e-2,2e-2")
     p.add_argument("--long-s", type=float, default=3600.0)
     a = p.parse_args(argv)
     thr = [float(x) for x in a.thresholds.split(",")]

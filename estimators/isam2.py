@@ -46,7 +46,7 @@ from .spatial_graph import LEVEL_BLOCK, R, SpatialFactors
 
 class ISAM2Smoother(Estimator):
     name = "isam2"
-    version = "1.6"
+    version = "1.7"
     models = ("spatial",)
     online = True
     family = "smoother"
@@ -70,7 +70,7 @@ class ISAM2Smoother(Estimator):
         *,
         compensation="exact",
         bin_s=1.0,
-        relinearize_threshold=5e-3,
+        relinearize_threshold=1e-2,
         relinearize_skip=10,
         check_every_s=60.0,
         settle_sigma_deg=5.0,
