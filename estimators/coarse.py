@@ -25,6 +25,16 @@ from .base import Estimate, EstimateBuilder, Estimator, Problem
 MOTION_LIMIT_RAD = np.radians(0.5)
 
 
+def static_attitude(f: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, heading) in rad of a static body from its mean specific force or "up" direction
+    ``f`` and its mean gyro rate ``w`` (body frame, rad/s): roll and pitch from ``f``, heading
+    atan2(−ω_E, ω_N) of the levelled rate (the paper's eq. 1)."""
+    roll, pitch = level_from_specific_force(f)
+    C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)
+    wl = C_lev @ w
+    return roll, pitch, float(np.arctan2(-wl[1], wl[0]))
+
+
 class Coarse(Estimator):
     name = "coarse"
     version = "1.1"
@@ -71,11 +81,7 @@ class Coarse(Estimator):
                 u = UNIFORM_HEADING_SIGMA  # a heading uniform on the circle: what a turned window knows
                 out.add(0.0, u, 0.0, u, np.zeros(3), sb)
                 continue
-            f = (ca[k] - ca[j]) / T
-            roll, pitch = level_from_specific_force(f)
-            C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)
-            wl = C_lev @ w
-            psi = np.arctan2(-wl[1], wl[0])
+            psi = static_attitude((ca[k] - ca[j]) / T, w)[2]
             var = (np.mean(sb[:2] ** 2) + np.mean(N[:2] ** 2) / T) / Om_h**2 + (np.mean(sa[:2]) / g * np.tan(lat)) ** 2
             s = float(np.sqrt(var))
             out.add(psi, s, psi, s, np.zeros(3), sb)

@@ -28,10 +28,11 @@ from __future__ import annotations
 import numpy as np
 
 from northbench.scenarios.bias_model import BiasModel
-from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, level_from_specific_force, normal_gravity
+from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, normal_gravity
 from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, exp1, quat_from_euler_zyx, quat_to_matrix, skew1, so3_log
 
 from .base import UnsupportedInput, heading_with_sigma
+from .coarse import static_attitude
 from .preintegration import Bins, preintegrate
 
 UP_N = np.array([0.0, 0.0, -1.0])
@@ -92,11 +93,7 @@ class StaticModel:
     def start_attitude(self, K: int) -> np.ndarray:
         """C_nb from bins 0..K−1: roll and pitch from the mean "up", heading from the levelled mean gyro."""
         K = max(1, min(K, self.K))
-        up = np.mean(self.up[:K], axis=0)
-        roll, pitch = level_from_specific_force(up)
-        C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))
-        w = C_lev @ (self.phi[:K].sum(axis=0) / self.dt[:K].sum())
-        return quat_to_matrix(quat_from_euler_zyx(roll, pitch, float(np.arctan2(-w[1], w[0]))))
+        return quat_to_matrix(quat_from_euler_zyx(*static_attitude(np.mean(self.up[:K], axis=0), self.phi[:K].sum(axis=0) / self.dt[:K].sum())))
 
     def start_bins(self, first_eval_node: int) -> int:
         """How many bins give the first nominal: ``START_S`` of data, never beyond the first answer."""
