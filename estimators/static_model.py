@@ -280,10 +280,6 @@ class OnlineFilter:
         self.k_rerun = 0
         self.reruns = 0
 
-    @property
-    def k(self) -> int:
-        return self.f.k
-
     def advance(self, K: int) -> None:
         while self.f.k < K:
             self.f.advance(self.f.k + 1)
