@@ -93,7 +93,8 @@ class StaticModel:
     def start_attitude(self, K: int) -> np.ndarray:
         """C_nb from bins 0..K−1: roll and pitch from the mean "up", heading from the levelled mean gyro."""
         K = max(1, min(K, self.K))
-        return quat_to_matrix(quat_from_euler_zyx(*static_attitude(np.mean(self.up[:K], axis=0), self.phi[:K].sum(axis=0) / self.dt[:K].sum())))
+        return quat_to_matrix(quat_from_euler_zyx(*static_attitude(
+            np.mean(self.up[:K], axis=0), self.phi[:K].sum(axis=0) / self.dt[:K].sum())))
 
     def start_bins(self, first_eval_node: int) -> int:
         """How many bins give the first nominal: ``START_S`` of data, never beyond the first answer."""

@@ -2,8 +2,8 @@
 
 A CSV of bare names and plain numbers (the common case) is read by pyarrow's CSV reader, or where it
 declines by numpy (its C reader, else scenarios.logfields), bit for bit as pandas reads it, and pandas
-is not imported; anything else (quotes, a BOM, ragged rows,
-text in a number's place, Parquet) is read by pandas or pyarrow, which judge and name what is wrong.
+is not imported; anything else (quotes, a BOM, ragged rows, text in a number's place, Parquet) is read
+by pandas or pyarrow, which judge and name what is wrong.
 
 Also the cheap look at a large file's first rows and last row (``_prescan``), so that a wrong time unit
 or days of data are refused before the whole file is parsed.
