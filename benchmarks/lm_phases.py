@@ -28,9 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.paper_runs import CONFIGS  # noqa: E402
-
-EVAL_TIMES = [30.0, 60.0, 120.0, 300.0, 600.0]
+from benchmarks.paper_runs import CONFIGS, EVAL_TIMES, RECORD, SEED  # noqa: E402
 
 # phase → (module file name, function name) whose cumulative time it is
 PHASES = {
@@ -64,8 +62,7 @@ def main(argv=None) -> int:
     for label in a.configs.split(","):
         axes, params, _runs = CONFIGS[label]
         if axes not in records:
-            spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=600, rate_hz=100, grade="tactical", gyro_sigma_deg_h=3, gyro_axes=axes)
-            records[axes] = generate(spec, 11)
+            records[axes] = generate(ScenarioSpec(**RECORD, gyro_axes=axes), SEED)
         rec, tr = records[axes]
         sensor = tr.sensor.prior()
         plain = float("inf")

@@ -36,22 +36,28 @@ CONFIGS = {
     "spatial-0.1s-exact": ("xyz", {"bin_s": 0.1, "compensation": "exact"}, 500),
 }
 
+# the paper's scenario (σ = 3°/h) as one 10-min record per gyro-axes set, its seed and evaluation times
+RECORD = {"motion": "random-yaw", "bandwidth": 5, "latitude_deg": 40, "duration_s": 600, "rate_hz": 100, "grade": "tactical", "gyro_sigma_deg_h": 3}
+SEED = 11
+EVAL_TIMES = [30.0, 60.0, 120.0, 300.0, 600.0]
+
 INNER = r"""
 import json, sys, time
 axes, params, repeat, namespaced = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+record, seed, eval_times = json.loads(sys.argv[5]), int(sys.argv[6]), json.loads(sys.argv[7])
 if namespaced:
     from northbench.scenarios import ScenarioSpec, generate
     from northbench.estimators.registry import make
 else:  # a tree before 0.2.0
     from scenarios import ScenarioSpec, generate
     from estimators.registry import make
-spec = ScenarioSpec(motion="random-yaw", bandwidth=5, latitude_deg=40, duration_s=600, rate_hz=100, grade="tactical", gyro_sigma_deg_h=3, gyro_axes=axes)
-rec, tr = generate(spec, 11)
+spec = ScenarioSpec(**record, gyro_axes=axes)
+rec, tr = generate(spec, seed)
 best = float("inf")
 for _ in range(repeat):
     est = make("lm", **params)
     t0 = time.perf_counter()
-    est.align(rec, tr.latitude, tr.sensor.prior() if hasattr(tr.sensor, "prior") else tr.sensor, [30.0, 60.0, 120.0, 300.0, 600.0])
+    est.align(rec, tr.latitude, tr.sensor.prior() if hasattr(tr.sensor, "prior") else tr.sensor, eval_times)
     best = min(best, time.perf_counter() - t0)
 print(best)
 """
@@ -60,7 +66,7 @@ print(best)
 def _time(tree: Path, axes: str, params: dict, repeat: int, python: str = sys.executable) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     namespaced = "1" if (tree / "northbench" / "__init__.py").is_file() else "0"
-    r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced], cwd=tree, env=env, capture_output=True, text=True, check=True)
+    r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced, json.dumps(RECORD), str(SEED), json.dumps(EVAL_TIMES)], cwd=tree, env=env, capture_output=True, text=True, check=True)
     return float(r.stdout.strip().splitlines()[-1])
 
 
