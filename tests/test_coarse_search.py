@@ -64,17 +64,17 @@ def test_zeroth_chain_sweeps_equal_the_sequential_recursion(low_noise):
     np.testing.assert_allclose(rp.chain_zeroth(C0, b), np.array(ref), atol=1e-12)
 
 
-def test_batched_zeroth_chains_equal_each_chain_alone(low_noise):
-    """The forward-difference Jacobian sweeps its seven chains together; each must come out bit for bit
-    as it would alone (each chain stops at its own convergence)."""
+def test_batched_chains_equal_each_chain_alone(low_noise):
+    """Chains of several starts swept together must each come out bit for bit as they would alone
+    (each chain stops at its own convergence)."""
     rec, truth, bins = low_noise
-    rp = RigidProblem(SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth"), bins.K)
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth")
     rng = np.random.default_rng(5)
     R0s = np.array([so3_exp(rng.normal(scale=0.3, size=(1, 3)))[0] @ so3_exp(np.array([[0.0, 0.0, psi]]))[0] for psi in (0.0, 2.0, -2.5)])
     biases = rng.normal(scale=1e-5, size=(3, 3))
-    batch = rp.chains_zeroth(R0s, biases)
+    batch = F.chains(R0s, biases, bins.K)
     for i in range(3):
-        assert np.array_equal(batch[i], rp.chain_zeroth(R0s[i], biases[i]))
+        assert np.array_equal(batch[i], F.chains(R0s[i : i + 1], biases[i : i + 1], bins.K)[0])
 
 
 def test_zeroth_factor_keeps_no_stale_bias_term(low_noise):
@@ -121,9 +121,8 @@ def test_rigid_jacobian_matches_central_differences(low_noise, compensation):
             return rp.residuals(so3_exp(s * d[None, 0:3])[0] @ C0, b + s * d[3:6], a + s * d[6:9], jacobian=False)
 
         fd = (at(1.0) - at(-1.0)) / (2 * h)
-        # forward differences (zeroth) carry an O(h) error; analytic (exact) agrees to roundoff
-        tol = 1e-3 if compensation == "zeroth" else 1e-6
-        assert np.linalg.norm(H[:, i] - fd) <= tol * np.linalg.norm(fd) + 1e-9, i
+        # both analytic: central differences carry an O(h²) error, the zeroth chain's sweeps 1e-13
+        assert np.linalg.norm(H[:, i] - fd) <= 1e-6 * np.linalg.norm(fd) + 1e-9, i
 
 
 def test_search_finds_heading_from_the_whole_circle_at_low_noise(low_noise):
