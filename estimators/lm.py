@@ -89,7 +89,7 @@ class LevenbergMarquardt(Estimator):
             rp = RigidProblem(F, k_end)
             candidates = []
             if not settled:
-                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
+                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid, preintegrated=(self.bin_s, bins))
                 candidates.append(global_start(search, rp, bins.node_time[k_end]))
             if prev is not None:
                 candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
