@@ -77,6 +77,24 @@ def test_batched_chains_equal_each_chain_alone(low_noise):
         assert np.array_equal(batch[i], F.chains(R0s[i : i + 1], biases[i : i + 1], bins.K)[0])
 
 
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_solve_many_is_each_start_solved_alone(low_noise, compensation):
+    """The heading profile solves its grid as one batch: each start must take its own steps, halvings and
+    stop, and end where it would alone (the same arithmetic per start, so to rounding)."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
+    rp = RigidProblem(F, int(node_at(bins.node_time, 60.0)))
+    grid = np.linspace(-np.pi, np.pi, 7, endpoint=False)
+    R0s = np.array([F.level_attitude(p) for p in grid])
+    zero = np.zeros((grid.size, 3))
+    Rb, bb, ab, cb = rp.solve_many(R0s, zero, zero, heading_free=False, iterations=5)
+    for i in range(grid.size):
+        R1, b1, a1, c1 = rp.solve(R0s[i], heading_free=False, iterations=5)
+        np.testing.assert_allclose(Rb[i], R1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(bb[i], b1, rtol=1e-9, atol=1e-15)
+        assert cb[i] == pytest.approx(c1, rel=1e-10)
+
+
 def test_zeroth_factor_keeps_no_stale_bias_term(low_noise):
     """ZerothGyro keeps Log(ΔR·Exp(J δb)) of the last bias it saw: after the bias changes, the error and
     Jacobians must equal those of a factor that has never been evaluated."""
