@@ -198,17 +198,21 @@ class RigidProblem:
 
 def _gauss_newton_steps(H: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Least-squares steps x minimising |H·x + r| for stacked problems H (m, N, p), r (m, N), by QR on
-    column-scaled H (an SVD least squares where a scaled H is rank-deficient)."""
+    column-scaled H; the minimum-norm SVD least squares where a scaled H is rank-deficient or has fewer
+    rows than columns (one coarse bin: 2 levelling rows and 6 prior rows for 9 unknowns)."""
+    m, N, p = H.shape
     scale = np.linalg.norm(H, axis=1)
     scale[scale == 0] = 1.0
     Hs = H / scale[:, None, :]
-    Q, U = np.linalg.qr(Hs)
-    rhs = -np.einsum("mnp,mn->mp", Q, r)
-    d = np.abs(np.diagonal(U, axis1=1, axis2=2))
-    full = np.all(d > 1e-12 * np.maximum(d.max(axis=1, keepdims=True), 1e-300), axis=1)
-    x = np.empty(rhs.shape)
-    if np.any(full):
-        x[full] = np.linalg.solve(U[full], rhs[full][:, :, None])[:, :, 0]
+    x = np.empty((m, p))
+    full = np.zeros(m, dtype=bool)
+    if N >= p:
+        Q, U = np.linalg.qr(Hs)
+        d = np.abs(np.diagonal(U, axis1=1, axis2=2))
+        full = np.all(d > 1e-12 * np.maximum(d.max(axis=1, keepdims=True), 1e-300), axis=1)
+        if np.any(full):
+            rhs = -np.einsum("mnp,mn->mp", Q[full], r[full])
+            x[full] = np.linalg.solve(U[full], rhs[:, :, None])[:, :, 0]
     for i in np.flatnonzero(~full):
         x[i] = np.linalg.lstsq(Hs[i], -r[i], rcond=None)[0]
     return x / scale

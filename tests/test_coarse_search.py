@@ -95,6 +95,23 @@ def test_solve_many_is_each_start_solved_alone(low_noise, compensation):
         assert cb[i] == pytest.approx(c1, rel=1e-10)
 
 
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_one_bin_is_solved_although_it_has_fewer_residuals_than_unknowns(low_noise, compensation):
+    """An evaluation time within the first coarse bin leaves one bin: 2 levelling residuals and 6 prior
+    ones for 9 unknowns. Each Gauss–Newton step is then the minimum-norm least-squares step, and the
+    solve must end at a cost no higher than its start, from heading held or free."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
+    rp = RigidProblem(F, 1)
+    C0 = F.level_attitude(0.4)
+    start = rp.cost(C0, np.zeros(3), np.zeros(3))
+    for free in (False, True):
+        R0, b, a, c = rp.solve(C0, heading_free=free)
+        assert np.all(np.isfinite(R0)) and c <= start
+    R0s, bs, as_, costs = rp.solve_many(np.array([C0, F.level_attitude(2.0)]), np.zeros((2, 3)), np.zeros((2, 3)), heading_free=False)
+    assert np.all(np.isfinite(costs))
+
+
 def test_zeroth_factor_keeps_no_stale_bias_term(low_noise):
     """ZerothGyro keeps Log(ΔR·Exp(J δb)) of the last bias it saw: after the bias changes, the error and
     Jacobians must equal those of a factor that has never been evaluated."""
