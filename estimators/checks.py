@@ -16,6 +16,8 @@ The checks:
   param_constraints), keyword-only hyper-parameters with defaults (an estimator without ``__init__``
   has none), ``get_params``/``set_params`` round trip, declared tags known.
 - ``check_output_shapes_and_ranges``: one row per evaluation time, heading in (−π, π], σ > 0, no NaN.
+- ``check_early_evaluation``: a valid answer 3 s into a record as well (inside the first bin of a
+  coarse search, before a static window fills): a σ may say the heading is unknown, an error may not.
 - ``check_determinism``: two fresh instances, the same answers.
 - ``check_instance_reuse``: one instance aligned on several different records answers as fresh
   instances do (no state leaks from one call into the next).
@@ -209,6 +211,13 @@ def check_output_shapes_and_ranges(estimator: Estimator):
     assert np.allclose(est.times, times), "Estimate.times must be the evaluation times"
 
 
+def check_early_evaluation(estimator: Estimator):
+    case = dict(motion="carousel", seed=11, heading_deg=30.0, duration_s=120.0, grade="tactical", latitude_deg=40.0)
+    times = [3.0, 120.0]
+    est, _ = _run(estimator, case, times)
+    _assert_valid(est, len(times), f"{estimator.name} at 3 s")
+
+
 def check_determinism(estimator: Estimator):
     case = dict(motion="carousel", seed=12, heading_deg=-70.0, duration_s=120.0, grade="tactical", latitude_deg=40.0)
     a, _ = _run(estimator, case, [60.0, 120.0])
@@ -360,6 +369,7 @@ def check_streaming(estimator: Estimator):
 ALL_CHECKS = [
     check_contract,
     check_output_shapes_and_ranges,
+    check_early_evaluation,
     check_determinism,
     check_instance_reuse,
     check_accuracy_and_honesty_rotating,
