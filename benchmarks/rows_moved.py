@@ -52,13 +52,13 @@ def main(argv=None) -> int:
     dpsi = ((m.initial_heading_est_deg_new - m.initial_heading_est_deg_old) + 180.0) % 360.0 - 180.0
     m = m.assign(moved=np.abs(dpsi) / m.initial_heading_sigma_deg_old, dsigma=np.abs(m.initial_heading_sigma_deg_new / m.initial_heading_sigma_deg_old - 1.0))
     print(f"{'estimator':<28} {'rows':>7} {'median':>9} {'p99':>9} {'max':>9} {'>' + format(a.above, 'g') + 'σ':>7} {'max |Δσ|/σ':>11} {'CPU-s old':>10} {'new':>8}")
+    runs = ["campaign", "point", "seed_index"]
     for label, g in m.groupby("estimator"):
         d = g.moved[np.isfinite(g.moved)]
-        runs = ["campaign", "point", "seed_index"]
         t_old = g.groupby(runs).wall_time_s_old.max().sum()
         t_new = g.groupby(runs).wall_time_s_new.max().sum()
         stats = (np.median(d), np.quantile(d, 0.99), d.max()) if len(d) else (np.nan,) * 3
-        print(f"{label:<28} {len(g):>7} {stats[0]:>9.2e} {stats[1]:>9.2e} {stats[2]:>9.2e} {int((d > a.above).sum()):>7} {np.nanmax(g.dsigma) if len(g) else np.nan:>11.2e} {t_old:>10.0f} {t_new:>8.0f}")
+        print(f"{label:<28} {len(g):>7} {stats[0]:>9.2e} {stats[1]:>9.2e} {stats[2]:>9.2e} {int((d > a.above).sum()):>7} {g.dsigma.max():>11.2e} {t_old:>10.0f} {t_new:>8.0f}")
     far = m[m.moved > a.above]
     if len(far):
         print(f"rows moved by more than {a.above:g}σ (initial-heading error old → new, deg):")

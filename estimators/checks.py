@@ -203,18 +203,19 @@ def check_contract(estimator: Estimator):
         assert tag in SCENARIO_TAGS, f"expected_failures tag {tag!r} unknown (known: {sorted(SCENARIO_TAGS)})"
 
 
+SHORT_CAROUSEL = dict(motion="carousel", seed=11, heading_deg=30.0, duration_s=120.0, grade="tactical", latitude_deg=40.0)  # the 2-min record of the output checks
+
+
 def check_output_shapes_and_ranges(estimator: Estimator):
-    case = dict(motion="carousel", seed=11, heading_deg=30.0, duration_s=120.0, grade="tactical", latitude_deg=40.0)
     times = [30.0, 60.0, 120.0]
-    est, _ = _run(estimator, case, times)
+    est, _ = _run(estimator, SHORT_CAROUSEL, times)
     _assert_valid(est, len(times), estimator.name)
     assert np.allclose(est.times, times), "Estimate.times must be the evaluation times"
 
 
 def check_early_evaluation(estimator: Estimator):
-    case = dict(motion="carousel", seed=11, heading_deg=30.0, duration_s=120.0, grade="tactical", latitude_deg=40.0)
     times = [3.0, 120.0]
-    est, _ = _run(estimator, case, times)
+    est, _ = _run(estimator, SHORT_CAROUSEL, times)
     _assert_valid(est, len(times), f"{estimator.name} at 3 s")
 
 
