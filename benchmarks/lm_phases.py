@@ -8,11 +8,12 @@ timed plainly (best of ``--repeat``) and once under cProfile, whose cumulative t
 share of the profiled run (cProfile inflates Python-heavy phases somewhat more than the C++ ones):
 
 - the global heading search: the coarse profile over the heading grid (``RigidProblem.search``);
-- the other rigid solves: the refinements of the search's minimum and the warm starts;
+- the other rigid solves (``RigidProblem.solve_many``): the refinements of the search's minimum and
+  the warm starts;
 - the full graph's Levenberg–Marquardt (``levenberg.optimize``);
 - the Python factors' callbacks (the levelling factor, and at zeroth order the additive gyro factor)
   wherever gtsam calls them: in the LM and in the marginals' linearisation;
-- the initial values propagated node by node (``SpatialFactors.initial_values``);
+- the initial values on the gyro chain (``SpatialFactors.initial_values``);
 - the marginal covariances, the preintegration, building the factors and graphs.
 """
 
@@ -33,7 +34,7 @@ from benchmarks.paper_runs import CONFIGS, EVAL_TIMES, RECORD, SEED  # noqa: E40
 # phase → (module file name, function name) whose cumulative time it is
 PHASES = {
     "heading search (coarse profile)": ("rigid.py", "search"),
-    "rigid solves": ("rigid.py", "solve"),
+    "rigid solves": ("rigid.py", "solve_many"),
     "full-graph LM": ("levenberg.py", "optimize"),
     "Python factor callbacks": ("spatial_graph.py", "error"),
     "initial values": ("spatial_graph.py", "initial_values"),

@@ -87,13 +87,18 @@ class CoarseSearch:
     Hessian is ~1e11 against ~1 for heading).
     """
 
-    def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, grid=36):
+    def __init__(self, record, latitude, sensor, coarse_bin_s=10.0, grid=36, preintegrated=None):
         N, vrw = spatial_noise(sensor)
         # bins short enough that the bias prior turns them by ≤ 0.01 rad: the bias correction of a
         # preintegral is first order, and a consumer gyro's bias (~1°/s) would ruin a 10-s bin
         sb = float(np.max(sensor.gyro.bias_sigma))
         cb = min(coarse_bin_s, max(record.duration / 4.0, 0.01), max(0.01 / sb, 1.0) if sb > 0 else np.inf)
-        self.bins = preintegrate(record, cb, gyro_noise_density=N, accel_noise_density=vrw)
+        # preintegrated: (bin_s, bins) of this record already preintegrated with spatial_noise(sensor),
+        # used as they are when bin_s is the coarse bin length
+        if preintegrated is not None and preintegrated[0] == cb:
+            self.bins = preintegrated[1]
+        else:
+            self.bins = preintegrate(record, cb, gyro_noise_density=N, accel_noise_density=vrw)
         self.F = SpatialFactors(self.bins, latitude, sensor, "exact")
         self.grid = int(grid)
         self._found: dict[int, tuple] = {}

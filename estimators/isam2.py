@@ -111,13 +111,14 @@ class ISAM2Smoother(Estimator):
 
     def _align(self, problem: Problem) -> Estimate:
         rec, lat, sensor = problem.record, problem.latitude, problem.sensor
-        F = self._factors(self._preintegrate(rec, sensor), lat, sensor)
+        bins = self._preintegrate(rec, sensor)
+        F = self._factors(bins, lat, sensor)
         out = EstimateBuilder(problem.eval_times, {"compensation": self.compensation, "bin_s": self.bin_s})
         search = []
 
         def coarse():  # the global search on the whole record (it looks only at the data up to each check)
             if not search:
-                search.append(CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid))
+                search.append(CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid, preintegrated=(self.bin_s, bins)))
             return search[0]
 
         run = ISAM2Pass(self, F, coarse, end=F.bins.K)

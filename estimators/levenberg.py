@@ -41,8 +41,10 @@ def _sqrt_hessian_diagonal(linear: gtsam.GaussianFactorGraph, keys: list[int], d
     return np.sqrt(np.clip(d, MIN_DIAGONAL, MAX_DIAGONAL))
 
 
-def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams) -> tuple[gtsam.Values, int]:
-    """Minimise ``graph`` from ``values``; returns (the solution, outer iterations)."""
+def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams, prepare=None) -> tuple[gtsam.Values, int]:
+    """Minimise ``graph`` from ``values``; returns (the solution, outer iterations). ``prepare``, if
+    given, is called with each Values before the graph evaluates it (``SpatialFactors.arm``)."""
+    prepare = prepare or (lambda v: None)
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
     qr = params.getLinearSolverType() in ("MULTIFRONTAL_QR", "SEQUENTIAL_QR")
     diagonal = params.getDiagonalDamping()
@@ -53,23 +55,27 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
     zero = values.zeroVectors()
     dims = np.array([zero.at(k).size for k in keys])
     starts = np.concatenate([[0], np.cumsum(dims)])
+    zeros = {d: np.zeros(d) for d in set(dims.tolist())}
 
     x = values
+    prepare(x)
     error = graph.error(x)
     iterations = 0
     if error <= err_tol:
         return x, 0
     while True:
+        prepare(x)
         linear = graph.linearize(x)
         scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
+        blocks = [np.diag(scale[starts[i] : starts[i + 1]]) for i in range(len(keys))]
         previous = error
         while True:  # tryLambda until a step is taken or the search stops
             damped = gtsam.GaussianFactorGraph()
             damped.push_back(linear)
             sigma = 1.0 / np.sqrt(lam)
-            for i, key in enumerate(keys):
-                dim = int(dims[i])
-                damped.add(gtsam.JacobianFactor(key, np.diag(scale[starts[i] : starts[i + 1]]), np.zeros(dim), gtsam.noiseModel.Isotropic.Sigma(dim, sigma)))
+            noise = {d: gtsam.noiseModel.Isotropic.Sigma(d, sigma) for d in set(dims.tolist())}
+            for key, block, dim in zip(keys, blocks, dims.tolist()):
+                damped.add(gtsam.JacobianFactor(key, block, zeros[dim], noise[dim]))
             try:
                 tree = damped.eliminateMultifrontal(ordering, gtsam.EliminateQR) if qr else damped.eliminateMultifrontal(ordering)
                 delta = tree.optimize()
@@ -82,6 +88,7 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
                 lin_change = old_lin - linear.error(delta)
                 if lin_change >= 0:
                     x_new = x.retract(delta)
+                    prepare(x_new)
                     new_error = graph.error(x_new)
                     change = error - new_error
                     if lin_change > _EPS * old_lin:

@@ -89,7 +89,7 @@ class LevenbergMarquardt(Estimator):
             rp = RigidProblem(F, k_end)
             candidates = []
             if not settled:
-                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid)
+                search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid, preintegrated=(self.bin_s, bins))
                 candidates.append(global_start(search, rp, bins.node_time[k_end]))
             if prev is not None:
                 candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
@@ -97,7 +97,8 @@ class LevenbergMarquardt(Estimator):
             v0 = F.initial_values(C0, b, k_end, accel_bias=a)
             params = lm_params(self.max_iterations)
             params.setlambdaInitial(FIRST_LAMBDA)
-            best = optimize(g, v0, params)[0]
+            best = optimize(g, v0, params, prepare=lambda v, k=k_end: F.arm(v, k))[0]
+            F.arm(best, k_end)
             prev = best
             s0 = self._report(out, F, g, best, k_end, search)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))

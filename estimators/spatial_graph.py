@@ -42,6 +42,7 @@ from northbench.scenarios.measurement import Levelling as LevellingModel
 from northbench.scenarios.measurement import bin_up_reference, check_compensation, earth_turn, zeroth_order_earth_rotation
 from northbench.scenarios.sensors import SensorModel
 
+from .chain import prefix_products, zeroth_chains
 from .preintegration import Bins
 
 MIN_BIAS_SIGMA = 1e-12  # rad/s: a "known" gyro bias (σ 0) is taken as this
@@ -84,60 +85,72 @@ class ZerothGyro:
 
     with covariance ``bins.cov``. ``factor(k0, k1, bias_keys)`` is one gtsam CustomFactor for bins
     k0..k1−1 (keys r_k0..r_k1 and the bias keys: one shared, or one per bin) with analytic Jacobians,
-    all its bins computed at once (see ``Levelling``).
+    all its bins computed at once (see ``Levelling``); at Values a ``Pass`` is armed for, every
+    block's terms come from one evaluation of all bins.
     """
+
+    batch = None  # the Pass whose Values the factors may take their terms from (``SpatialFactors.arm``)
 
     def __init__(self, bins: Bins, omega_n: np.ndarray):
         self.bins = bins
         self.omega = np.asarray(omega_n, dtype=float)
+
+    def terms(self, ks: slice, Rs: np.ndarray, bias: np.ndarray, jacobian: bool, theta_cache=None):
+        """Errors (n, 3) of bins ks from node attitudes Rs (n+1, 3, 3) and gyro biases (n, 3), and if
+        asked the Jacobian blocks (on R_k, on R_{k+1}, on the bias), each (n, 3, 3). ``theta_cache``:
+        a dict that keeps θ(b) and Jr⁻¹(θ) of the last biases (an optimiser evaluates the error and then
+        linearises at the same values)."""
+        b = self.bins
+        dR, J, dt = b.dR[ks], b.J[ks], b.dt[ks]
+        th = {} if theta_cache is None else theta_cache
+        key = bias.tobytes()
+        if th.get("key") != key:
+            th.clear()
+            th.update(key=key, theta=so3_log(dR @ so3_exp(np.einsum("kij,kj->ki", J, bias - b.bias_hat))))
+        theta = th["theta"]
+        Ri, Rj = Rs[:-1], Rs[1:]
+        a = zeroth_order_earth_rotation(Ri, dt, self.omega)
+        phi = theta - a
+        X = np.swapaxes(Ri, 1, 2) @ Rj
+        E = np.swapaxes(so3_exp(phi), 1, 2) @ X
+        e = so3_log(E)
+        if not jacobian:
+            return e, None
+        if "Jri_theta" not in th:
+            th["Jri_theta"] = right_jacobian_inv(theta)
+        Jri_e = right_jacobian_inv(e)
+        EtJ = np.swapaxes(E, 1, 2) @ right_jacobian(phi)
+        Hi = Jri_e @ (-np.swapaxes(X, 1, 2) + EtJ @ skew(a))
+        Hb = -Jri_e @ EtJ @ th["Jri_theta"] @ J
+        return e, (Hi, Jri_e, Hb)
 
     def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         b = self.bins
         n = k1 - k0
         keys = [R(k) for k in range(k0, k1 + 1)]
         per_bin = len(bias_keys) > 1
-        dR, J, dt, b_hat, omega = b.dR[k0:k1], b.J[k0:k1], b.dt[k0:k1], b.bias_hat, self.omega
+        ks = slice(k0, k1)
         cov = np.zeros((3 * n, 3 * n))
         for i in range(n):
             cov[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = b.cov[k0 + i]
-
-        # θ(b) = Log(ΔR·Exp(J δb)) and Jr⁻¹(θ) depend on the biases alone: an optimiser evaluates the
-        # error and then linearises at the same values, so the last biases' are kept
         last = {}
-
-        def theta_of(bias):
-            key = bias.tobytes()
-            if last.get("key") != key:
-                theta = so3_log(dR @ so3_exp(np.einsum("kij,kj->ki", J, bias - b_hat)))
-                last.clear()
-                last.update(key=key, theta=theta)
-            return last
-
         rows = np.arange(n)
 
         def error(this, values, H):
-            Rs = np.array([values.atRot3(key).matrix() for key in keys])
-            Ri, Rj = Rs[:-1], Rs[1:]
-            bias = np.broadcast_to(np.array([values.atVector(key) for key in bias_keys]), (n, 3))
-            th = theta_of(np.ascontiguousarray(bias))
-            theta = th["theta"]
-            a = zeroth_order_earth_rotation(Ri, dt, omega)
-            phi = theta - a
-            X = np.swapaxes(Ri, 1, 2) @ Rj
-            E = np.swapaxes(so3_exp(phi), 1, 2) @ X
-            e = so3_log(E)
+            batch = self.batch
+            if batch is not None and batch.covers(values, k1):
+                e, J = batch.zeroth(H is not None)
+                e, J = e[ks], None if J is None else tuple(j[ks] for j in J)
+            else:
+                Rs = np.array([values.atRot3(key).matrix() for key in keys])
+                bias = np.broadcast_to(np.array([values.atVector(key) for key in bias_keys]), (n, 3))
+                e, J = self.terms(ks, Rs, np.ascontiguousarray(bias), H is not None, last)
             if H is not None:
-                if "Jri_theta" not in th:
-                    th["Jri_theta"] = right_jacobian_inv(theta)
-                Jr_phi = right_jacobian(phi)
-                Jri_e = right_jacobian_inv(e)
-                EtJ = np.swapaxes(E, 1, 2) @ Jr_phi
-                Hi = Jri_e @ (-np.swapaxes(X, 1, 2) + EtJ @ skew(a))
-                Hb = -Jri_e @ EtJ @ th["Jri_theta"] @ J
-                # block m of the error rows 3i..3i+2: Hi[i] at m = i, Jri_e[i] at m = i + 1
+                Hi, Hj, Hb = J
+                # block m of the error rows 3i..3i+2: Hi[i] at m = i, Hj[i] at m = i + 1
                 Hall = np.zeros((n + 1, n, 3, 3))
                 Hall[rows, rows] = Hi
-                Hall[rows + 1, rows] = Jri_e
+                Hall[rows + 1, rows] = Hj
                 Hall = Hall.reshape(n + 1, 3 * n, 3)
                 for m in range(n + 1):
                     H[m] = Hall[m]
@@ -157,11 +170,22 @@ class Levelling:
     ``factor(k0, k1, bias_keys)`` is one gtsam CustomFactor for bins k0..k1−1 (keys r_k0..r_k1−1, a_0 and
     the gyro bias keys: one shared, or one per bin), its error and Jacobians computed for all its bins
     at once: a CustomFactor costs ~0.1 ms per call in the Python boundary alone, so one per bin would
-    dominate every linearisation.
+    dominate every linearisation. At Values a ``Pass`` is armed for, every block's terms come from one
+    evaluation of all bins.
     """
+
+    batch = None  # the Pass whose Values the factors may take their terms from (``SpatialFactors.arm``)
 
     def __init__(self, bins: Bins, up_ref: np.ndarray):
         self.model = LevellingModel.from_bins(bins, up_ref)
+
+    def terms(self, ks: slice, Rs: np.ndarray, accel_bias: np.ndarray, gyro_bias: np.ndarray, jacobian: bool):
+        """Errors (n, 2) of bins ks from their start attitudes Rs (n, 3, 3), the accelerometer bias (3,)
+        and the gyro bias (3,) or one per bin (n, 3); if asked, the attitude Jacobians (n, 2, 3)."""
+        m = self.model
+        p = np.einsum("kji,kj->ki", Rs, m.u[ks])  # R_kᵀ·up_k
+        e = m.predict(p, accel_bias, gyro_bias, ks) - m.z[ks]
+        return e, (m.attitude_jacobian(p, ks) if jacobian else None)
 
     def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         n = k1 - k0
@@ -169,19 +193,21 @@ class Levelling:
         keys = [R(k) for k in range(k0, k1)]
         per_bin = len(bias_keys) > 1
         ks = slice(k0, k1)
-        u, z, PM, PG = m.u[ks], m.z[ks], m.PM[ks], m.PG[ks]
-        PMs, PGneg = PM.reshape(2 * n, 3), -PG
+        PMs, PGneg = m.PM[ks].reshape(2 * n, 3), -m.PG[ks]
         rows = np.arange(n)
 
         def error(this, values, H):
-            Rs = np.array([values.atRot3(key).matrix() for key in keys])
-            p = np.einsum("kji,kj->ki", Rs, u)  # R_kᵀ·up_k
-            ba = values.atVector(A)
-            bg = np.array([values.atVector(key) for key in bias_keys])
-            e = m.predict(p, ba, bg if per_bin else bg[0], ks) - z
+            batch = self.batch
+            if batch is not None and batch.covers(values, k1):
+                e, Ha = batch.levelling(H is not None)
+                e, Ha = e[ks], None if Ha is None else Ha[ks]
+            else:
+                Rs = np.array([values.atRot3(key).matrix() for key in keys])
+                bg = np.array([values.atVector(key) for key in bias_keys])
+                e, Ha = self.terms(ks, Rs, values.atVector(A), bg if per_bin else bg[0], H is not None)
             if H is not None:
                 Hall = np.zeros((n, n, 2, 3))
-                Hall[rows, rows] = m.attitude_jacobian(p, ks)  # bin i's rows 2i, 2i+1 of key i
+                Hall[rows, rows] = Ha  # bin i's rows 2i, 2i+1 of key i
                 Hall = Hall.reshape(n, 2 * n, 3)
                 for i in range(n):
                     H[i] = Hall[i]
@@ -191,6 +217,45 @@ class Levelling:
 
         model = gtsam.noiseModel.Diagonal.Sigmas(np.repeat(np.asarray(m.sigma[ks]), 2))
         return gtsam.CustomFactor(model, keys + [A] + list(bias_keys), error)
+
+
+class Pass:
+    """The Python factors' terms at one Values for all bins 0..k_end−1, each computed once.
+
+    ``SpatialFactors.arm(values, k_end)`` makes one for a Values an optimiser is about to evaluate; each
+    block factor called with that very object (not a copy: ``values is``) slices its bins' terms from
+    here instead of computing them itself. The Values must not change while it is armed.
+    """
+
+    def __init__(self, F: SpatialFactors, values: gtsam.Values, k_end: int):
+        self.F, self.values, self.k_end = F, values, int(k_end)
+        self._Rs = self._bias = None
+        self._lev = self._zero = None
+        self._theta = {}
+
+    def covers(self, values, k1: int) -> bool:
+        return values is self.values and k1 <= self.k_end
+
+    def _read(self):
+        if self._Rs is None:
+            v, F = self.values, self.F
+            self._Rs = np.array([v.atRot3(R(k)).matrix() for k in range(self.k_end + 1)])
+            bg = np.array([v.atVector(key) for key in F.bias_keys(0, self.k_end)])
+            self._bias = np.ascontiguousarray(np.broadcast_to(bg, (self.k_end, 3)))
+        return self._Rs, self._bias
+
+    def levelling(self, jacobian: bool):
+        if self._lev is None or (jacobian and self._lev[1] is None):
+            Rs, bias = self._read()
+            per_bin = self.F.varying
+            self._lev = self.F.levelling.terms(slice(0, self.k_end), Rs[:-1], self.values.atVector(A), bias if per_bin else bias[0], jacobian)
+        return self._lev
+
+    def zeroth(self, jacobian: bool):
+        if self._zero is None or (jacobian and self._zero[1] is None):
+            Rs, bias = self._read()
+            self._zero = self.F.zeroth.terms(slice(0, self.k_end), Rs, bias, jacobian, self._theta)
+        return self._zero
 
 
 class SpatialFactors:
@@ -316,16 +381,26 @@ class SpatialFactors:
         if self.varying:
             values.insert(Bk(k), np.asarray(bias, dtype=float))
 
+    def chains(self, C0s: np.ndarray, biases: np.ndarray, n: int) -> np.ndarray:
+        """Graph attitudes of nodes 0..n on the gyro chain (``chain``: every gyro factor zero) from C_nb
+        at node 0, C0s (m, 3, 3), and a gyro bias per chain, biases (m, 3) (rad/s) → (m, n+1, 3, 3). At
+        node 0 both graph frames are the navigation frame."""
+        b = self.bins
+        C0s, biases = np.asarray(C0s, dtype=float), np.asarray(biases, dtype=float)
+        A = b.dR[:n] @ so3_exp(np.einsum("kij,mj->mki", b.J[:n], biases - b.bias_hat))  # (m, n, 3, 3)
+        if self.compensation == "exact":
+            return C0s[:, None] @ prefix_products(A)
+        P = np.swapaxes(earth_turn(self.omega, b.node_time[: n + 1] - self.t0), 1, 2)
+        return zeroth_chains(C0s, so3_log(A), P, b.dt[:n], self.omega)
+
     def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, accel_bias=None) -> gtsam.Values:
-        """Values for nodes 0..k_end propagated from C0 (C_nb at node 0) with gyro bias ``bias`` (rad/s) at
-        every node; accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
+        """Values for nodes 0..k_end on the gyro chain from C0 (C_nb at node 0) with gyro bias ``bias``
+        (rad/s) at every node; accelerometer bias ``accel_bias`` (m/s², zero if not given)."""
         v = gtsam.Values()
-        Rk = self.from_nav(0, C0).matrix()
         bias = np.asarray(bias, dtype=float)
+        Rs = self.chains(np.asarray(C0, dtype=float)[None], bias[None], k_end)[0]
         for k in range(k_end + 1):
-            v.insert(R(k), gtsam.Rot3(Rk))
-            if k < k_end:
-                Rk = self.step(k, Rk, bias)
+            v.insert(R(k), gtsam.Rot3(Rs[k]))
         v.insert(B, bias)
         for k in range(1, k_end + 1):
             self.insert_bias(v, k, bias)
@@ -333,6 +408,14 @@ class SpatialFactors:
             v.insert(C, bias)
         v.insert(A, np.zeros(3) if accel_bias is None else np.asarray(accel_bias, dtype=float))
         return v
+
+    def arm(self, values: gtsam.Values, k_end: int) -> None:
+        """Let the Python factors of bins 0..k_end−1 evaluate ``values`` (this object, unchanged until the
+        next ``arm``) once for all their blocks (``Pass``)."""
+        batch = self.levelling.batch
+        if batch is None or batch.values is not values or batch.k_end != k_end:
+            batch = Pass(self, values, k_end)
+        self.levelling.batch = self.zeroth.batch = batch
 
     def level_attitude(self, heading: float, k: int = 0) -> np.ndarray:
         """C_nb at node k from the levelling of bin k and a given heading."""

@@ -46,17 +46,23 @@ def _max_rotation_difference(x: gtsam.Values, y: gtsam.Values, k: int) -> float:
     return max(float(np.abs(gtsam.Rot3.Logmap(x.atRot3(R(i)).between(y.atRot3(R(i))))).max()) for i in range(k + 1))
 
 
-def _both(g, v0, params):
+def _arming(F, k, armed: bool):
+    """``optimize``'s prepare hook as lm passes it (each Values evaluated once for all factor blocks), or none."""
+    return (lambda v: F.arm(v, k)) if armed else None
+
+
+def _both(g, v0, params, prepare=None):
     opt = gtsam.LevenbergMarquardtOptimizer(g, v0, params)
     ref = opt.optimize()
-    x, iterations = levenberg.optimize(g, v0, params)
+    x, iterations = levenberg.optimize(g, v0, params, prepare)
     return x, iterations, ref, opt.iterations()
 
 
-def test_equals_gtsams_optimiser_from_the_rigid_start(graph):
+@pytest.mark.parametrize("armed", [False, True])
+def test_equals_gtsams_optimiser_from_the_rigid_start(graph, armed):
     F, g, k, C0, b, a = graph
     v0 = F.initial_values(C0, b, k, accel_bias=a)
-    x, it, ref, it_ref = _both(g, v0, _gtsam_default_lambda(100))
+    x, it, ref, it_ref = _both(g, v0, _gtsam_default_lambda(100), _arming(F, k, armed))
     assert it == it_ref > 1
     assert _max_rotation_difference(x, ref, k) < 1e-12
     assert np.abs(x.atVector(B) - ref.atVector(B)).max() < 1e-15  # rad/s; the bias is ~1e-6
@@ -64,7 +70,8 @@ def test_equals_gtsams_optimiser_from_the_rigid_start(graph):
     assert g.error(x) == pytest.approx(g.error(ref), rel=1e-12)
 
 
-def test_equals_gtsams_optimiser_where_steps_are_rejected(graph):
+@pytest.mark.parametrize("armed", [False, True])
+def test_equals_gtsams_optimiser_where_steps_are_rejected(graph, armed):
     """Started 2.4 rad from the rigid minimum with a gyro bias 1e-4 rad/s off, gtsam rejects steps and
     raises λ on the way (its last λ is above λ₀·10⁻ⁱᵗᵉʳᵃᵗⁱᵒⁿˢ): the same path, the same stop."""
     F, g, k, C0, b, a = graph
@@ -73,7 +80,7 @@ def test_equals_gtsams_optimiser_where_steps_are_rejected(graph):
     opt = gtsam.LevenbergMarquardtOptimizer(g, v0, params)
     ref = opt.optimize()
     assert opt.lambda_() > 2.0 * params.getlambdaInitial() * 10.0 ** -opt.iterations()  # a step was rejected
-    x, it = levenberg.optimize(g, v0, params)
+    x, it = levenberg.optimize(g, v0, params, _arming(F, k, armed))
     assert it == opt.iterations()
     assert g.error(x) == pytest.approx(g.error(ref), rel=1e-10)
     assert _max_rotation_difference(x, ref, k) < 1e-9
@@ -93,3 +100,42 @@ def test_a_small_first_lambda_reaches_the_same_minimum_in_fewer_iterations(graph
     h_ref = heading_from_matrix(F.nav_attitude(0, ref.atRot3(R(0))))
     assert abs(wrap_angle(h - h_ref)) < 1e-4 * sigma
     assert g.error(x) == pytest.approx(g.error(ref), rel=1e-9)
+
+
+@pytest.fixture(scope="module", params=["constant", "gauss-markov"])
+def blocks(request):
+    """A 60-s record preintegrated at 1-s bins: a constant gyro bias (one bias key) or a Gauss–Markov one
+    (a bias key per node and a turn-on state)."""
+    extra = {} if request.param == "constant" else {"gyro_instability_deg_h": 0.3, "gyro_correlation_time_s": 300.0}
+    spec = ScenarioSpec.from_mapping(dict(motion="random-yaw", grade="tactical", duration_s=60.0, **extra), where="t")
+    rec, truth = generate(spec, 3)
+    s = truth.sensor.prior()
+    bins = preintegrate(rec, 1.0, gyro_noise_density=s.gyro.noise_density, accel_noise_density=s.accel.noise_density)
+    return bins, truth.latitude, s
+
+
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_an_armed_pass_is_every_block_evaluated_alone(blocks, compensation):
+    """``SpatialFactors.arm``: the Python factors' blocks slice one evaluation of all bins. Their errors and
+    Jacobians must be those each block computes alone (the same formulas on the same numbers; only the
+    array layout differs, so to rounding), and only the very Values armed may be served from it."""
+    bins, lat, s = blocks
+    F = SpatialFactors(bins, lat, s, compensation)
+    k = bins.K
+    g = F.graph(k)
+    rng = np.random.default_rng(7)
+    v = F.initial_values(F.level_attitude(0.7), np.array([2e-6, -1e-6, 3e-6]), k, accel_bias=np.array([1e-3, -2e-3, 5e-4]))
+    for i in range(k + 1):  # off the chain, so that every gyro factor has an error of its own
+        v.update(R(i), gtsam.Rot3(v.atRot3(R(i)).matrix() @ so3_exp(rng.normal(scale=1e-3, size=(1, 3)))[0]))
+    A_ref, b_ref = g.linearize(v).jacobian()
+    e_ref = g.error(v)
+    F.arm(v, k)
+    assert F.levelling.batch is not None and F.levelling.batch.covers(v, k)
+    A_arm, b_arm = g.linearize(v).jacobian()
+    np.testing.assert_allclose(A_arm, A_ref, rtol=1e-12, atol=1e-12 * np.abs(A_ref).max())
+    np.testing.assert_allclose(b_arm, b_ref, rtol=1e-12, atol=1e-12 * np.abs(b_ref).max())
+    assert g.error(v) == pytest.approx(e_ref, rel=1e-12)
+    other = gtsam.Values(v)  # equal numbers, another object: evaluated block by block
+    assert not F.levelling.batch.covers(other, k)
+    other.update(A, np.array([5e-3, 0.0, 0.0]))
+    assert g.error(other) != pytest.approx(e_ref, rel=1e-6)

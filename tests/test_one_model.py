@@ -150,7 +150,7 @@ def test_levelling_is_one_model_in_the_graph_the_filter_and_the_rigid_reduction(
         np.testing.assert_allclose(np.diag(Rm), L.sigma[k] ** 2)
     # the rigid reduction's whitened levelling residuals on its chain
     rp = RigidProblem(F, 5)
-    r = rp._levelling(Rs, bg, ba)[0][:10]
+    r = rp._levelling(Rs[None], bg[None], ba[None])[0][0, :10]
     np.testing.assert_allclose(r, e.reshape(-1), rtol=1e-9, atol=1e-12)
 
 
