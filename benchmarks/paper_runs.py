@@ -7,7 +7,7 @@ reports/paper.toml aligned at its five evaluation times, best of ``--repeat``. W
 (another checkout, e.g. a worktree of an earlier commit) each configuration is timed in that tree too,
 alternately in fresh interpreters, and the ratio printed. The last line multiplies by the runs of
 reports/paper.toml (500 runs per point on every curve) for the estimator CPU time of a render from an
-empty store (generation and bounds come on top: ~0.05 s a unit).
+empty store (generation, bounds and row writing come on top: benchmarks/paper_overhead.py).
 """
 
 from __future__ import annotations
