@@ -244,6 +244,8 @@ def cmd_list(a) -> int:
         w = max(len(r[0]) for r in rows)
         for r in rows:
             print(f"  {r[0]:<{w}}  {r[1]:<6} {r[2]:<15} {r[3]}")
+        for name, ref in registry.conflicts().items():
+            print(f"  (ignored: the plug-in entry point {name} = {ref!r} has a built-in's name)")
     if what in ("grades", "all"):
         from northbench.scenarios.sensors import GRADE_SOURCES, grade_names
 

@@ -1,14 +1,19 @@
 """Estimator registry: built-ins and plug-ins found through the entry-point group ``northbench.estimators``.
 
 Entries are string references ("module:Class"), loaded lazily: only the selected estimator is imported
-(gymnasium-style). The built-in table below makes the suite work from a source checkout too; an
-installed entry point of the same name wins.
+(gymnasium-style). The built-in table below makes the suite work from a source checkout too. Its names
+are reserved: loading one reads no entry point, and an entry point that gives one of them another
+class is ignored and reported by ``conflicts`` (``northbench list estimators`` shows it), so a plug-in
+cannot silently take the place of a built-in that reports compare against. The entry points are read
+once per process (per ``sys.path``).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
-from importlib.metadata import entry_points
+import importlib.util
+import sys
 
 from .base import Estimator
 
@@ -34,10 +39,40 @@ class UnknownEstimator(KeyError):
 
 def references() -> dict[str, str]:
     """name → 'module:Class' for every known estimator (nothing imported)."""
-    refs = {k: v for k, v in BUILTINS.items() if _module_exists(v)}
-    for ep in entry_points(group=GROUP):
-        refs[ep.name] = ep.value
+    refs = _builtins(tuple(sys.path))
+    for name, value in _entry_points(tuple(sys.path)):
+        refs.setdefault(name, value)
     return dict(sorted(refs.items()))
+
+
+def conflicts() -> dict[str, str]:
+    """name → 'module:Class' of the entry points ignored because they give a built-in's name another class."""
+    builtins = _builtins(tuple(sys.path))
+    return {n: v for n, v in _entry_points(tuple(sys.path)) if n in builtins and v != builtins[n]}
+
+
+@functools.lru_cache(maxsize=8)
+def _builtins(path: tuple[str, ...]) -> dict[str, str]:
+    return {k: v for k, v in BUILTINS.items() if _module_exists(v)}
+
+
+@functools.lru_cache(maxsize=8)
+def _entry_points(path: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """(name, value) of the group's entry points on ``path`` (the cache key: sys.path when read)."""
+    from importlib.metadata import entry_points  # ~35 ms to import: only when a name is not a built-in
+
+    return tuple((ep.name, ep.value) for ep in entry_points(group=GROUP))
+
+
+def _reference(name: str) -> str:
+    """'module:Class' of ``name``: a built-in without reading entry points, else from them."""
+    ref = _builtins(tuple(sys.path)).get(name)
+    if ref is not None:
+        return ref
+    refs = references()
+    if name not in refs:
+        raise UnknownEstimator(f"unknown estimator {name!r}: expected one of {', '.join(refs)}")
+    return refs[name]
 
 
 def _module_exists(ref: str) -> bool:
@@ -54,13 +89,11 @@ def names() -> list[str]:
 
 def load(name: str) -> type[Estimator]:
     """The estimator class registered under ``name`` (imports only that one)."""
-    refs = references()
-    if name not in refs:
-        raise UnknownEstimator(f"unknown estimator {name!r}: expected one of {', '.join(refs)}")
-    mod, _, attr = refs[name].partition(":")
+    ref = _reference(name)
+    mod, _, attr = ref.partition(":")
     cls = getattr(importlib.import_module(mod), attr)
     if not (isinstance(cls, type) and issubclass(cls, Estimator)):
-        raise UnknownEstimator(f"{refs[name]} is not an Estimator subclass")
+        raise UnknownEstimator(f"{ref} is not an Estimator subclass")
     return cls
 
 
@@ -80,10 +113,7 @@ def describe(name: str) -> dict:
     """version, models, summary and family of estimator ``name``, read from its source without
     importing it (the class attributes written as literals, followed through base classes); the class
     is imported only where the source does not tell."""
-    refs = references()
-    if name not in refs:
-        raise UnknownEstimator(f"unknown estimator {name!r}: expected one of {', '.join(refs)}")
-    mod, _, attr = refs[name].partition(":")
+    mod, _, attr = _reference(name).partition(":")
     found = _literal_attributes(mod, attr, depth=0)
     if found is None or any(k not in found for k in _DESCRIBED):
         cls = load(name)

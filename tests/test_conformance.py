@@ -173,3 +173,16 @@ def test_registry_describes_every_estimator_from_its_source_as_its_class_says():
     for n in registry.names():
         cls = registry.load(n)
         assert registry.describe(n) == {k: getattr(cls, k) for k in ("version", "models", "summary", "family")}, n
+
+
+def test_registry_reserves_builtin_names_and_reads_plugins_from_entry_points(monkeypatch):
+    # a plug-in found through an entry point loads by its name; one that gives a built-in's name
+    # another class is ignored (the built-in loads) and reported, so reports never judge an impostor
+    fake = (("isam2", "tests.test_conformance:RenamedSmoother"), ("my-smoother", "tests.test_conformance:RenamedSmoother"))
+    monkeypatch.setattr(registry, "_entry_points", lambda path: fake)
+    assert registry.load("isam2").__name__ == "ISAM2Smoother"
+    assert registry.load("my-smoother") is RenamedSmoother
+    assert registry.references()["isam2"] == registry.BUILTINS["isam2"]
+    assert registry.conflicts() == {"isam2": "tests.test_conformance:RenamedSmoother"}
+    with pytest.raises(registry.UnknownEstimator, match="unknown estimator 'nope'"):
+        registry.load("nope")
