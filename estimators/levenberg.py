@@ -41,6 +41,20 @@ def _sqrt_hessian_diagonal(linear: gtsam.GaussianFactorGraph, keys: list[int], d
     return np.sqrt(np.clip(d, MIN_DIAGONAL, MAX_DIAGONAL))
 
 
+def _diagonal_blocks(scale: np.ndarray, dims: np.ndarray, starts: np.ndarray) -> list[np.ndarray]:
+    """diag(scale) cut into one square block per key (sizes ``dims``)."""
+    return [np.diag(scale[starts[i] : starts[i + 1]]) for i in range(len(dims))]
+
+
+def _equal_diagonal_blocks(scale: np.ndarray, dim: int) -> list[np.ndarray]:
+    """diag(scale) cut into square blocks all of size ``dim``, built as one (n, dim, dim) array."""
+    n = scale.size // dim
+    blocks = np.zeros((n, dim, dim))
+    i = np.arange(dim)
+    blocks[:, i, i] = scale.reshape(n, dim)
+    return list(blocks)
+
+
 def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams, prepare=None) -> tuple[gtsam.Values, int]:
     """Minimise ``graph`` from ``values``; returns (the solution, outer iterations). ``prepare``, if
     given, is called with each Values before the graph evaluates it (``SpatialFactors.arm``)."""
@@ -56,6 +70,7 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
     dims = np.array([zero.at(k).size for k in keys])
     starts = np.concatenate([[0], np.cumsum(dims)])
     zeros = {d: np.zeros(d) for d in set(dims.tolist())}
+    same = len(set(dims.tolist())) == 1  # one block size: the damping blocks are built as one array
 
     x = values
     prepare(x)
@@ -67,15 +82,16 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
         prepare(x)
         linear = graph.linearize(x)
         scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
-        blocks = [np.diag(scale[starts[i] : starts[i + 1]]) for i in range(len(keys))]
+        blocks = _diagonal_blocks(scale, dims, starts) if not same else _equal_diagonal_blocks(scale, int(dims[0]))
         previous = error
         while True:  # tryLambda until a step is taken or the search stops
             damped = gtsam.GaussianFactorGraph()
             damped.push_back(linear)
             sigma = 1.0 / np.sqrt(lam)
             noise = {d: gtsam.noiseModel.Isotropic.Sigma(d, sigma) for d in set(dims.tolist())}
+            add = damped.add  # GaussianFactorGraph.add(key, A, b, model): a JacobianFactor built in C++
             for key, block, dim in zip(keys, blocks, dims.tolist()):
-                damped.add(gtsam.JacobianFactor(key, block, zeros[dim], noise[dim]))
+                add(key, block, zeros[dim], noise[dim])
             try:
                 tree = damped.eliminateMultifrontal(ordering, gtsam.EliminateQR) if qr else damped.eliminateMultifrontal(ordering)
                 delta = tree.optimize()
