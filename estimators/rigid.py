@@ -69,11 +69,16 @@ class RigidProblem:
 
     def chain_zeroth(self, R0: np.ndarray, bias: np.ndarray) -> np.ndarray:
         """Node attitudes R_0..R_{n−1} at which every zeroth-order gyro factor is zero (``chain``)."""
-        return self.F.chains(np.asarray(R0, dtype=float)[None], np.asarray(bias, dtype=float)[None], self.n)[0, : self.n]
+        return self.chains_zeroth(np.asarray(R0, dtype=float)[None], np.asarray(bias, dtype=float)[None])[0]
 
-    def chain_zeroth_jacobians(self, Rk: np.ndarray, bias: np.ndarray):
-        """Right-perturbation Jacobians of the zeroth-order chain's node attitudes Rk (n, 3, 3):
-        ∂δ_k/∂δ (δ a rotation of R_0 in the navigation frame) and ∂δ_k/∂δb_g, each (n, 3, 3).
+    def chains_zeroth(self, R0s: np.ndarray, biases: np.ndarray) -> np.ndarray:
+        """``chain_zeroth`` of m starts R0s (m, 3, 3) with gyro biases (m, 3) → (m, n, 3, 3)."""
+        return self.F.chains(np.asarray(R0s, dtype=float), np.asarray(biases, dtype=float), self.n)[:, : self.n]
+
+    def chain_zeroth_jacobians(self, Rk: np.ndarray, biases: np.ndarray):
+        """Right-perturbation Jacobians of m zeroth-order chains' node attitudes Rk (m, n, 3, 3) with gyro
+        biases (m, 3): ∂δ_k/∂δ (δ a rotation of R_0 in the navigation frame) and ∂δ_k/∂δb_g, each
+        (m, n, 3, 3).
 
         The chain R_{k+1} = R_k·Exp(φ_k), φ_k = θ_k − a_k, θ_k = Log(ΔR_k·Exp(w_k)), w_k = J_k·δb,
         a_k = Δt_k·R_kᵀ·ω_ie^n, linearised: δ_{k+1} = T_k·δ_k + G_k·δb with
@@ -81,19 +86,19 @@ class RigidProblem:
         ∂δ_k/∂δ = Π_k·R_0ᵀ, ∂δ_k/∂δb = Π_k·Σ_{i<k} Π_{i+1}⁻¹·G_i, Π_k = T_{k−1}···T_0.
         """
         n = self.n
-        w = np.einsum("kij,j->ki", self.J, np.asarray(bias) - self.b_hat)
+        w = np.einsum("kij,mj->mki", self.J, np.asarray(biases) - self.b_hat)
         theta = so3_log(self.dR @ so3_exp(w))
         a = zeroth_order_earth_rotation(Rk, self.dt, self.omega)
         phi = theta - a
         Jr_phi = right_jacobian(phi)
-        T = np.swapaxes(so3_exp(phi), 1, 2) - Jr_phi @ skew(a)
+        T = np.swapaxes(so3_exp(phi), -1, -2) - Jr_phi @ skew(a)
         G = Jr_phi @ right_jacobian_inv(theta) @ right_jacobian(w) @ self.J
-        Pi = np.swapaxes(prefix_products(np.swapaxes(T[: n - 1], 1, 2)), 1, 2)  # Π_0..Π_{n−1}
-        D = Pi @ Rk[0].T
+        Pi = np.swapaxes(prefix_products(np.swapaxes(T[:, : n - 1], -1, -2)), -1, -2)  # Π_0..Π_{n−1}
+        D = Pi @ np.swapaxes(Rk[:, :1], -1, -2)
         Eb = np.zeros_like(D)
         if n > 1:
-            S = np.cumsum(np.linalg.inv(Pi[1:]) @ G[: n - 1], axis=0)
-            Eb[1:] = Pi[1:] @ S
+            S = np.cumsum(np.linalg.inv(Pi[:, 1:]) @ G[:, : n - 1], axis=1)
+            Eb[:, 1:] = Pi[:, 1:] @ S
         return D, Eb
 
     def _levelling(self, Rk, biases, accel_biases):
@@ -114,7 +119,7 @@ class RigidProblem:
         R0s, biases, accel_biases = (np.asarray(x, dtype=float) for x in (R0s, biases, accel_biases))
         n, m = self.n, R0s.shape[0]
         if self.zeroth:
-            Rk = np.stack([self.chain_zeroth(R0, b) for R0, b in zip(R0s, biases)])
+            Rk = self.chains_zeroth(R0s, biases)
         else:
             Q, Jc = self.propagate(biases)
             Rk = R0s[:, None] @ Q
@@ -123,7 +128,7 @@ class RigidProblem:
             return r
         gPp = self.gP @ skew(p)  # ∂/∂δ_k of a right perturbation R_k·Exp(δ_k): Exp(−δ_k)·p ≈ p + [p]×·δ_k
         if self.zeroth:
-            D, Eb = (np.stack(x) for x in zip(*(self.chain_zeroth_jacobians(Rk[i], biases[i]) for i in range(m))))
+            D, Eb = self.chain_zeroth_jacobians(Rk, biases)
         else:  # δ_k = R_kᵀ·δ, and Q_k(b + δb) = Q_k·Exp(Jc_k δb)
             D, Eb = Rt, Jc
         H = np.zeros(r.shape + (9,))
