@@ -200,6 +200,14 @@ def _bias_chain(info, bm: BiasModel, gb, c_idx, Dt, tag, prior_info):
     info.add_sym(first, c0, np.diag(-s_info)[None], 0)
 
 
+def _bin_sums(x: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Per-bin sums of per-sample terms x (samples nodes[0]+1 .. nodes[-1], first axis) → (K, ...);
+    bin k holds samples nodes[k]+1 .. nodes[k+1] (nodes strictly increasing)."""
+    if nodes.size < 2:
+        return np.zeros((0,) + x.shape[1:])
+    return np.add.reduceat(x, nodes[:-1] - nodes[0], axis=0)
+
+
 def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     t, lat = truth.time, truth.latitude
     if not all(sensor.gyro.present):
@@ -235,13 +243,10 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
         weak[c_idx] = WEAK_GYRO_BIAS_INFO
     info = _Info(lambda k_end: g0 + nb * (k_end + 1), weak)
     # gyro factors, bin k: samples nodes[k]+1 .. nodes[k+1]
-    seg = np.repeat(np.arange(K), np.diff(nodes))
     s_idx = np.arange(nodes[0] + 1, nodes[-1] + 1)
     Rmid = 0.5 * (R[s_idx - 1] + R[s_idx])
-    A = np.zeros((K, 3, 3))
-    np.add.at(A, seg, Rmid * dt[s_idx, None, None])
-    W = np.zeros((K, 3, 3))
-    np.add.at(W, seg, np.einsum("sij,j,skj->sik", Rmid, N2, Rmid) * dt[s_idx, None, None])
+    A = _bin_sums(Rmid * dt[s_idx, None, None], nodes)  # ∫ R dt over each bin
+    W = _bin_sums(((Rmid * N2) @ np.swapaxes(Rmid, 1, 2)) * dt[s_idx, None, None], nodes)  # ∫ R N² Rᵀ dt
     Wi = np.linalg.inv(W)
     k = np.arange(K)
     tag = k + 1  # needs the data of bin k, i.e. up to node k+1
@@ -266,9 +271,7 @@ def _bound_spatial(truth, sensor, eval_times, nodes, gyro_prior, accel_prior):
     Hphi = np.einsum("kji,kjl->kil", Rk, skew(u))  # R_kᵀ [u]×
     zb = np.einsum("kji,kj->ki", Rk, u)
     # the bias is body-fixed at each sample: in node-k axes the bin sees mean(R_kᵀ R_s)·b_a
-    Rbar = np.zeros((K, 3, 3))
-    np.add.at(Rbar, seg, Rmid * dt[s_idx, None, None])
-    Mbar = np.einsum("kji,kjl->kil", Rk, Rbar) / (t[nodes[1:]] - t[nodes[:-1]])[:, None, None]
+    Mbar = np.einsum("kji,kjl->kil", Rk, A) / (t[nodes[1:]] - t[nodes[:-1]])[:, None, None]
     P = (np.eye(3)[None] - np.einsum("ki,kj->kij", zb, zb)) @ Mbar
     Dt = t[nodes[1:]] - t[nodes[:-1]]
     vrw = np.asarray(sensor.accel.noise_density)
