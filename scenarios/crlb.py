@@ -34,6 +34,7 @@ from scipy.sparse.linalg import splu
 from .bias_model import BiasModel
 from .earth import OMEGA_IE, earth_rate_ned, heading_jacobian_body, normal_gravity
 from .geometry import UNIFORM_HEADING_SIGMA, node_at, node_indices, quat_from_euler_zyx, quat_from_rotvec, quat_mul, quat_to_matrix, skew
+from .median import median
 from .measurement import up_reference
 from .record import Truth
 from .sensors import SensorModel
@@ -139,7 +140,7 @@ def heading_bound(
     t = truth.time
     n = t.size
     eval_times = np.atleast_1d(t[-1] if eval_times is None else eval_times).astype(float)
-    rate = 1.0 / np.median(np.diff(t))
+    rate = 1.0 / median(np.diff(t))
     if model not in ("spatial", "planar"):
         raise ValueError(f"model must be 'spatial' or 'planar', got {model!r}")
     if rotation == "known":

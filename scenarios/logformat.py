@@ -20,6 +20,7 @@ import os
 import numpy as np
 
 from .atomic import _one_line
+from .median import median
 
 TIME_COLUMN = "time"
 GYRO_COLUMNS = ("gyro_x", "gyro_y", "gyro_z")
@@ -71,5 +72,5 @@ def _convert_frame(v: np.ndarray, axes, perm, signs):
 def _periods(time: np.ndarray) -> np.ndarray:
     """dt_k = t_k − t_{k−1}; dt_0 = median period (row 0 covers the interval before t_0)."""
     d = np.diff(time)
-    return np.concatenate([[np.median(d)], d])
+    return np.concatenate([[median(d)], d])
 

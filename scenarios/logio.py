@@ -37,6 +37,7 @@ from .logformat import (
     log_format,
 )
 from .logparse import _exc, _prescan, _read_table, _to_float
+from .median import median
 from .record import ImuRecord
 from .units import DEG, G0
 
@@ -84,7 +85,7 @@ def median_window_magnitude(f: np.ndarray, m: int) -> float:
     """Median over windows of ``m`` samples of |window mean| of (n, 3) vectors (the trailing part of a
     window is left out): vibration averages out of a window, gravity does not."""
     k = f.shape[0] // m
-    return float(np.median(np.linalg.norm(f[: k * m].reshape(k, m, 3).mean(axis=1), axis=1)))
+    return median(np.linalg.norm(f[: k * m].reshape(k, m, 3).mean(axis=1), axis=1))
 
 
 class LogWarning(UserWarning):
@@ -315,7 +316,7 @@ def _check_table(spath, names, get, n, opts: _Options, warn, fmt: str) -> ImuRec
     if not np.isfinite(d).all():
         k = int(np.flatnonzero(~np.isfinite(d))[0])
         raise _fail(spath, f"column 'time' data row {k + 2}: interval overflows; expected times in s")
-    dt = float(np.median(d))
+    dt = median(d)
     gap = d > GAP_FACTOR * dt
     if gap.any():
         k = int(np.flatnonzero(gap)[0])
@@ -358,7 +359,7 @@ def _check_table(spath, names, get, n, opts: _Options, warn, fmt: str) -> ImuRec
         if any(accel_axes):
             ap = np.where(np.asarray(accel_axes), accel, 0.0)
             # |mean f| over windows of ~MAGNITUDE_WINDOW_S: vibration averages out, gravity does not
-            dt_med = float(np.median(np.diff(time))) if time.size > 1 else 1.0
+            dt_med = median(np.diff(time)) if time.size > 1 else 1.0
             m = int(max(1, min(ap.shape[0] // 10, round(MAGNITUDE_WINDOW_S / dt_med) if dt_med > 0 else 1)))
             fmed = median_window_magnitude(ap, m)
         accel_ok = not any(accel_axes) or ACCEL_BAND[0] <= fmed <= ACCEL_BAND[1]
@@ -391,11 +392,11 @@ def _check_table(spath, names, get, n, opts: _Options, warn, fmt: str) -> ImuRec
         if units == "rad/s":
             gyro_cols = ", ".join(GYRO_COLUMNS)
             hint = "looks like deg/s; convert to rad/s or pass --gyro-units deg/s"
-            med = float(np.median(np.linalg.norm(gp, axis=1)))
+            med = median(np.linalg.norm(gp, axis=1))
             if not med <= DEG_S_MEDIAN_RATE:
                 raise _fail(spath, f"columns {gyro_cols}: median |ω| = {med:.4g} rad/s exceeds {DEG_S_MEDIAN_RATE:g} rad/s; {hint}")
             mean = gp.mean(axis=0)
-            spread = float(np.median(np.linalg.norm(gp - mean, axis=1)))
+            spread = median(np.linalg.norm(gp - mean, axis=1))
             mean_mag = float(np.linalg.norm(mean))
             lo, hi = EARTH_RATE_BAND
             if spread < STATIC_SPREAD and lo * EARTH_RATE_AS_DEG_S <= mean_mag <= hi * EARTH_RATE_AS_DEG_S:

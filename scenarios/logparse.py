@@ -22,6 +22,7 @@ import numpy as np
 from .atomic import _one_line
 from .logfields import _lines, _no_blank, _to_float as _fields_to_float, _tokens
 from .logformat import COLUMNS, TIME_COLUMN, LogError, _fail
+from .median import median
 
 PLAIN_MAX_BYTES = 1 << 30  # a larger CSV is parsed by pandas (numpy's path holds the whole text)
 
@@ -278,6 +279,6 @@ def _prescan(path: str, fmt: str) -> tuple[float, float] | None:
         d = np.diff(t)
         if t.size < 3 or not (np.isfinite(d).all() and (d > 0).all() and math.isfinite(t_last)) or not t_last > t[0]:
             return None
-        return float(np.median(d)), float(t_last - t[0])
+        return median(d), float(t_last - t[0])
     except Exception:
         return None

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .earth import OMEGA_IE
+from .median import median
 from .units import DEG, HOUR
 
 __all__ = [
@@ -194,7 +195,7 @@ def implied_gyro_arw(gyro: np.ndarray, axes, period: float, accel: np.ndarray | 
     d = np.diff(g, axis=0)
     k = d.shape[0] // m
     d = d[: k * m].reshape(k, m, -1)
-    mad = np.median(np.abs(d - np.median(d, axis=1, keepdims=True)), axis=1)  # (k, axes)
+    mad = median(np.abs(d - median(d, axis=1, keepdims=True)), axis=1)  # (k, axes)
     sigma = 1.4826 * mad / np.sqrt(2.0)
     if accel is not None and all(accel_axes):
         a = np.asarray(accel, dtype=float)[1 : 1 + k * m].reshape(k, m, 3)
@@ -322,7 +323,7 @@ def check_earth_rate(time: np.ndarray, gyro: np.ndarray, axes, bias_sigma, noise
     floor = OMEGA_IE - EARTH_RATE_BIAS_SIGMAS * (float(np.linalg.norm(bias_sigma)) + noise)
     if not floor > 0:
         return []
-    med = float(np.median(np.linalg.norm(win, axis=1)))
+    med = median(np.linalg.norm(win, axis=1))
     if med >= 0.5 * floor:
         return []
     to = DEG / HOUR

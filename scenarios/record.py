@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .earth import attitude_from_euler
+from .median import median
 
 if TYPE_CHECKING:  # scipy.spatial is imported on use
     from scipy.spatial.transform import Rotation
@@ -47,7 +48,7 @@ class ImuRecord:
     @cached_property
     def dt(self) -> float:
         """Median sample period (s); records are not modified after construction."""
-        return float(np.median(np.diff(self.time))) if self.n > 1 else float("nan")
+        return median(np.diff(self.time)) if self.n > 1 else float("nan")
 
     @property
     def rate_hz(self) -> float:
