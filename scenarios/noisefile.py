@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -311,6 +310,8 @@ def from_mapping(data, where: str = "noise file") -> NoiseModel:
 
 def load(path) -> NoiseModel:
     """Read and validate a noise file (TOML, schema 1)."""
+    import tomllib  # only where a file is read: align and the CLI import this module for its names
+
     p = os.fspath(path)
     try:
         with open(p, "rb") as f:
@@ -334,6 +335,8 @@ def load_sensor_model(path) -> SensorModel:
 
 def write(path, model: NoiseModel) -> None:
     """Write ``model`` to ``path`` atomically; the text reads back to the same figures."""
+    import tomllib
+
     from .logio import atomic_write_text
 
     text = model.to_toml()
