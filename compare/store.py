@@ -206,6 +206,7 @@ class ResultsStore:
         self.campaign = campaign
         self.dir = self.root / campaign
         self.retired: list[str] = []  # files the last scan retired (renamed to *.stale)
+        self._written: dict[str, pa.Table] = {}  # the tables this object wrote, by key: load reads them from here
 
     def path(self, key: str) -> Path:
         return self.dir / f"{key}{SUFFIX}"
@@ -223,6 +224,7 @@ class ResultsStore:
         buf = io.BytesIO()
         pq.write_table(table, buf, compression="zstd")
         atomic_write_bytes(final, buf.getvalue())
+        self._written[key] = table
         return final
 
     # --- reading -------------------------------------------------------------------------------
@@ -335,7 +337,9 @@ class ResultsStore:
         return found
 
     def load(self, keys=None) -> pd.DataFrame:
-        files = _load_dir(self.dir, keys)
+        """The campaign's rows (all of them, or those of ``keys``): its run files and its compacted file;
+        a run this object wrote is taken from memory, not read back (the same table as its file's)."""
+        files = _load_dir(self.dir, keys, self._written)
         comp = read_committed(self.dir / COMPACTED, keys)
         if not len(comp):
             return files
@@ -386,9 +390,11 @@ def _remove_stale_tmp(path: str) -> None:
 MERGE_EVERY = 256
 
 
-def _load_dir(d: Path, keys=None) -> pd.DataFrame:
+def _load_dir(d: Path, keys=None, written=None) -> pd.DataFrame:
     """One campaign's rows. Files are gathered as Arrow tables and merged every ``MERGE_EVERY`` files
-    (one small DataFrame per file cost ~45 KB each: 140 MB transiently for 3000 runs)."""
+    (one small DataFrame per file cost ~45 KB each: 140 MB transiently for 3000 runs). ``written``: key →
+    the table just written to that key's file, used instead of reading the file (~4 ms a file)."""
+    written = written or {}
     if not d.is_dir():
         return pd.DataFrame(columns=FIXED_COLUMNS)
     wanted = None if keys is None else set(keys)
@@ -399,8 +405,10 @@ def _load_dir(d: Path, keys=None) -> pd.DataFrame:
         if wanted is not None and key not in wanted:
             continue
         try:
-            t = pq.read_table(p)
-            _check_table(t, key, p)
+            t = written.get(key)
+            if t is None:
+                t = pq.read_table(p)
+                _check_table(t, key, p)
         except Exception as e:
             warnings.warn(f"{p}: unreadable results file skipped ({' '.join(str(e).split())[:160]})", StoreWarning, stacklevel=3)
             continue

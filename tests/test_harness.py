@@ -199,7 +199,8 @@ def test_serial_run_resume_and_failures_recorded(tmp_path):
     df2 = run_campaign(camp, executor="serial", results=tmp_path, stats=st2)
     assert st2.computed == 0 and st2.stored == st.computed
     pd.testing.assert_frame_equal(strip(df), strip(df2), check_exact=True)
-    assert load(tmp_path, "tiny").shape == df.shape
+    # the rows a run returns (the tables it wrote, kept in memory) are its files' rows, timings included
+    pd.testing.assert_frame_equal(df, load(tmp_path, "tiny"), check_exact=True)
 
     # an estimator that raises is recorded, not fatal: coarse needs three gyro axes
     f = tiny(runs=1)
