@@ -37,7 +37,33 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+class _Formatter(argparse.HelpFormatter):
+    """argparse's help layout at the terminal's width, found without importing shutil (argparse imports
+    it, and bz2 and lzma with it, for every parser it builds: ~5 ms of every command's start)."""
+
+    def __init__(self, prog, indent_increment=2, max_help_position=24, width=None):
+        super().__init__(prog, indent_increment, max_help_position, width if width is not None else _terminal_columns() - 2)
+
+
+def _terminal_columns() -> int:
+    """shutil.get_terminal_size().columns: $COLUMNS, else the terminal of stdout, else 80."""
+    try:
+        columns = int(os.environ.get("COLUMNS", "0"))
+    except ValueError:
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns if columns > 0 else 80
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2 (argparse prints a multi-line usage otherwise)
         raise CLIError(f"{self.prog}: {message} (see '{self.prog} --help')")
 
@@ -419,7 +445,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# commands that write nothing but their output: run as the process's command (argv None), they end it as
+# soon as that output is flushed, without tearing the interpreter down — freeing gtsam's, pyarrow's and
+# numpy's objects at exit costs ~40 ms, a tenth of an align (benchmarks/RESULTS.md)
+FAST_EXIT = frozenset({"align", "list"})
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` once stdout and stderr are flushed (returns if they cannot be)."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (BrokenPipeError, OSError, ValueError):
+        return
+    os._exit(code)
+
+
 def main(argv=None) -> int:
+    as_command = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     # a refused `align --json` still prints one JSON object (with "error"), so programs get an answer
@@ -436,7 +479,10 @@ def main(argv=None) -> int:
         if not getattr(a, "func", None):
             parser.print_help()
             return EXIT_USAGE
-        return int(a.func(a) or 0)
+        code = int(a.func(a) or 0)
+        if as_command and a.command in FAST_EXIT:
+            _exit_now(code)
+        return code
     except KeyboardInterrupt:
         print("northbench: interrupted", file=sys.stderr)
         return 130
