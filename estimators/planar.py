@@ -8,14 +8,17 @@ heading ψ_k at each bin node and the biases b_x, b_z. Per bin k (docs/design.md
               Z_k = Ω_h [cos ψ_k·C_k − sin ψ_k·S_k] + b_x·Δt         (exact; C_k, S_k from the yaw gyro)
   with σ = N_x √Δt; plus the turn-on priors on b_x and b_z.
 
-Solved by Levenberg–Marquardt with sparse direct steps (scipy.sparse splu), started at the global
-minimum of the rigid reduction over the initial heading (``planar_rigid``).
+Solved by Levenberg–Marquardt, started at the global minimum of the rigid reduction over the initial
+heading (``planar_rigid``). The normal equations are tridiagonal in ψ (the yaw chain), bordered by the two
+bias columns: each step is one banded LAPACK solve of the tridiagonal block (scipy.linalg.solve_banded)
+and the 2×2 Schur complement of the biases, O(K) (``solve_bordered``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import LinAlgError, solve_banded
 from scipy.sparse.linalg import splu
 
 from northbench.scenarios.earth import OMEGA_IE
@@ -78,7 +81,26 @@ class PlanarProblem:
     def normal_equations(self, x, r, K):
         """Gauss–Newton H = JᵀJ (CSC, one fixed pattern per K) and g = Jᵀr, written from the
         Jacobian's structure: the yaw chain makes H tridiagonal in ψ, bordered by the two bias columns.
-        Equal to ``jacobian``'s JᵀJ and Jᵀr to rounding, without building J."""
+        Equal to ``jacobian``'s JᵀJ and Jᵀr to rounding, without building J. → (H, g, ψ diagonal, H[b_x, b_x], H[b_z, b_z])."""
+        diag, off, hx, hz, hxx, hzz, g = self.normal_terms(x, r, K)
+        indptr, indices, slots = self._pattern(K)
+        data = np.empty(indices.size)
+        sub, dia, sup, bx_, bz_, xcol, zcol = slots
+        data[sub] = off  # H[ψ_j-1, ψ_j] in column j
+        data[dia] = diag
+        data[sup] = off  # H[ψ_j+1, ψ_j]
+        data[bx_] = hx[:K]
+        data[bz_] = hz
+        data[xcol[:-1]] = hx[:K]
+        data[xcol[-1]] = hxx
+        data[zcol[:-1]] = hz
+        data[zcol[-1]] = hzz
+        H = sp.csc_matrix((data, indices, indptr), shape=(K + 3, K + 3))
+        return H, g, diag, hxx, hzz
+
+    def normal_terms(self, x, r, K):
+        """The non-zeros of H = JᵀJ and g = Jᵀr: (ψ diagonal (K+1), ψ off-diagonal H[ψ_k, ψ_k+1] (K),
+        H[ψ, b_x] (K+1), H[ψ, b_z] (K+1), H[b_x, b_x], H[b_z, b_z], g (K+3)); H[b_x, b_z] = 0."""
         wy, wh, dpred, dt = self._jacobian_terms(x, K)
         ry, rh = r[:K], r[K : 2 * K]
         a = wy * wy  # yaw chain weights
@@ -101,25 +123,7 @@ class PlanarProblem:
         g[1 : K + 1] += wy * ry
         g[K + 1] = float(-np.sum(wh * dt * rh)) + r[2 * K] / self.sbx
         g[K + 2] = float(np.sum(wy * dt * ry)) + r[2 * K + 1] / self.sbz
-        indptr, indices, slots = self._pattern(K)
-        data = np.empty(indices.size)
-        sub, dia, sup, bx_, bz_, xcol, zcol = slots
-        data[sub] = off  # H[ψ_j-1, ψ_j] in column j
-        data[dia] = diag
-        data[sup] = off  # H[ψ_j+1, ψ_j]
-        data[bx_] = hx[:K]
-        data[bz_] = hz
-        data[xcol[:-1]] = hx[:K]
-        data[xcol[-1]] = hxx
-        data[zcol[:-1]] = hz
-        data[zcol[-1]] = hzz
-        H = sp.csc_matrix((data, indices, indptr), shape=(K + 3, K + 3))
-        return H, g, diag, hxx, hzz
-
-    def _diagonal_slots(self, K):
-        """Positions of H's diagonal in the CSC data of ``_pattern(K)``."""
-        _, _, (sub, dia, sup, bx_, bz_, xcol, zcol) = self._pattern(K)
-        return np.concatenate([dia, xcol[-1:], zcol[-1:]])
+        return diag, off, hx, hz, hxx, hzz, g
 
     def _pattern(self, K):
         """CSC pattern of H for K bins: (indptr, indices, slots of each kind of entry in the data)."""
@@ -154,26 +158,23 @@ class PlanarProblem:
         return np.concatenate([psi0 + rel, [bx, bz]])
 
     def solve(self, x0, K, max_iterations: int = 100):
-        """Levenberg–Marquardt (Marquardt's diagonal scaling) from x0 on the first K bins, each step a
-        sparse direct solve (scipy splu) of the damped normal equations. → (x, cost = ½‖r‖²).
+        """Levenberg–Marquardt (Marquardt's diagonal scaling) from x0 on the first K bins. → (x, cost = ½‖r‖²).
 
         Not scipy's least_squares: on sparse problems its trust-region step is solved iteratively
         (LSMR), and the tight yaw chain of 0.1-s bins (6000 nodes) makes that orders of magnitude slower
-        than a direct solve, for the same minimum."""
+        than a direct solve, for the same minimum. Each step: ``solve_bordered`` of the damped normal
+        equations."""
         x = np.asarray(x0, dtype=float).copy()
         r = self.residuals(x, K)
         cost = 0.5 * float(r @ r)
         lam = 1e-6
         for _ in range(max_iterations):
-            H, g, _, _, _ = self.normal_equations(x, r, K)
-            diag_slots = self._diagonal_slots(K)
-            D = np.maximum(H.data[diag_slots], 1e-300)
+            diag, off, hx, hz, hxx, hzz, g = self.normal_terms(x, r, K)
+            D = np.maximum(np.concatenate([diag, [hxx, hzz]]), 1e-300)
             while True:
-                Hd = H.copy()
-                Hd.data[diag_slots] += lam * D
                 try:
-                    dx = splu(Hd).solve(-g)
-                except RuntimeError:  # singular: damp harder
+                    dx = solve_bordered(diag + lam * D[: K + 1], off, hx, hz, hxx + lam * D[K + 1], hzz + lam * D[K + 2], -g)
+                except (LinAlgError, ValueError):  # singular: damp harder
                     dx = None
                 if dx is not None and np.all(np.isfinite(dx)):
                     xn = x + dx
@@ -228,3 +229,22 @@ class PlanarProblem:
             s0, sK, sbx, sbz = self.covariance_terms(best, K)
             out.add(best[K], sK, best[0], s0, [best[K + 1], 0.0, best[K + 2]], [sbx, np.inf, sbz])
         return out.build()
+
+
+def solve_bordered(diag, off, hx, hz, hxx, hzz, rhs):
+    """Solve H·x = rhs for the planar normal equations' shape: H's ψ block tridiagonal (``diag`` (K+1),
+    ``off`` (K)), bordered by the b_x and b_z columns ``hx``, ``hz`` (K+1) with H[b_x, b_x] = ``hxx``,
+    H[b_z, b_z] = ``hzz`` and H[b_x, b_z] = 0. The tridiagonal block by LAPACK's banded LU with partial
+    pivoting (scipy.linalg.solve_banded), then the 2×2 Schur complement of the biases. Raises
+    LinAlgError where H is singular."""
+    n = diag.size
+    ab = np.empty((3, n))
+    ab[0, 0], ab[0, 1:] = 0.0, off  # super-diagonal
+    ab[1] = diag
+    ab[2, :-1], ab[2, -1] = off, 0.0  # sub-diagonal (symmetric)
+    B = np.stack([hx, hz], axis=1)
+    X = solve_banded((1, 1), ab, np.column_stack([rhs[:n], B]), overwrite_ab=True, overwrite_b=True, check_finite=False)
+    u, V = X[:, 0], X[:, 1:]
+    S = np.array([[hxx, 0.0], [0.0, hzz]]) - B.T @ V  # the biases' Schur complement
+    y = np.linalg.solve(S, rhs[n:] - B.T @ u)
+    return np.concatenate([u - V @ y, y])

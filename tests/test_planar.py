@@ -3,6 +3,7 @@ the Jacobian's own JᵀJ and Jᵀr; its Levenberg–Marquardt minimum is a stati
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from northbench.estimators.base import Problem
 from northbench.estimators.planar import PlanarProblem
 from northbench.scenarios import ScenarioSpec, generate
@@ -85,3 +86,33 @@ def test_rigid_start_reaches_the_multi_start_minimum(seed):
         x, c = pp.solve(rigid_start(pp, K), K)
         assert c == pytest.approx(c_ref, rel=1e-9, abs=1e-9)
         assert abs(np.angle(np.exp(1j * (x[0] - ref[0])))) < 1e-6
+
+
+@pytest.mark.parametrize("bin_s", [0.1, 1.0, 10.0])
+def test_bordered_solve_is_backward_stable_on_the_damped_normal_equations(record, bin_s):
+    """Each Levenberg–Marquardt step solves H·dx = −g by ``solve_bordered`` (tridiagonal block, then the
+    biases' Schur complement): its residual is at rounding level of ‖H‖‖dx‖, as a backward-stable solve's,
+    on the problem's own H (gyro-chain weights ~1e10 against bias terms ~1), damped and undamped; and it
+    is the solution splu gives to the digits the conditioning allows."""
+    from scipy.sparse.linalg import splu
+
+    from northbench.estimators.planar import solve_bordered
+
+    rec, truth = record
+    pp = PlanarProblem(Problem(rec, truth.latitude, truth.sensor.prior(), np.array([120.0]), "planar"), "exact", bin_s)
+    K = pp.bins.K
+    rng = np.random.default_rng(11)
+    x = pp.initial(rng.uniform(-np.pi, np.pi), K, 2e-6, -3e-6)
+    x[: K + 1] += 1e-3 * rng.standard_normal(K + 1)
+    r = pp.residuals(x, K)
+    H, g, *_ = pp.normal_equations(x, r, K)
+    diag, off, hx, hz, hxx, hzz, g2 = pp.normal_terms(x, r, K)
+    assert np.array_equal(g, g2)
+    for lam in (0.0, 1e-6, 1e-2):
+        D = lam * np.concatenate([diag, [hxx, hzz]])
+        dx = solve_bordered(diag + D[: K + 1], off, hx, hz, hxx + D[K + 1], hzz + D[K + 2], -g)
+        Hd = (H + sp.diags(D)).tocsc()
+        res = np.abs(Hd @ dx + g).max()
+        assert res <= 1e-12 * abs(Hd).max() * np.abs(dx).max()
+        ref = splu(Hd).solve(-g)  # undamped 0.1-s bins: condition ~1e10, so agreement to ~κ·ε = 1e-6
+        assert np.abs(dx - ref).max() <= 1e-6 * np.abs(ref).max()
