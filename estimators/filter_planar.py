@@ -57,7 +57,7 @@ class PlanarModel:
     def preintegrate(record, sensor, bin_s: float, latitude: float) -> Bins:
         """The planar bins this model runs on, from ``record`` (Δψ relative to north: Ω·sin L added)."""
         N = np.asarray(sensor.gyro.noise_density, dtype=float)
-        return preintegrate(record, bin_s, gyro_noise_density=N, yaw_rate_offset=OMEGA_IE * np.sin(latitude), planar=True)
+        return preintegrate(record, bin_s, gyro_noise_density=N, yaw_rate_offset=OMEGA_IE * np.sin(latitude), planar=True, rotation=False)
 
     def set_bins(self, b: Bins, k0: int):
         """Run on ``b``, whose node 0 is node ``k0`` of the record (see SpatialModel.set_bins)."""

@@ -45,7 +45,7 @@ class PlanarProblem:
         self.Nx, self.Nz = max(N[0], 1e-15), max(N[2], 1e-15)
         sb = np.maximum(np.asarray(s.gyro.bias_sigma, dtype=float), 1e-12)
         self.sbx, self.sbz = sb[0], sb[2]
-        self.bins = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v, planar=True)
+        self.bins = preintegrate(rec, bin_s, gyro_noise_density=N, yaw_rate_offset=self.Om_v, planar=True, rotation=False)
 
     # x = [ψ_0 .. ψ_K, b_x, b_z]
     def residuals(self, x, K):

@@ -179,6 +179,7 @@ def preintegrate(
     yaw_rate_offset: float = 0.0,
     planar: bool = False,
     levelling: bool = True,
+    rotation: bool = True,
 ) -> Bins:
     """Summarise ``record`` into bins of ``bin_s`` seconds.
 
@@ -187,7 +188,8 @@ def preintegrate(
     rest to first order through J). ``levelling=False`` skips the accelerometer (up, dfdb,
     up_sigma and specific_force are then None); ``planar`` also computes the planar summaries (else None), with
     yaw_rate_offset (rad/s) added to ω_z for the planar Δψ(τ) (Ω·sin L makes it the heading change
-    relative to north).
+    relative to north). ``rotation=False`` (with ``planar``) computes the planar summaries alone: dR, J,
+    cov, M and the levelling terms are then None (the planar model uses none of them).
 
     Layout: each bin's samples form ``nc`` chunks of ``c`` ≈ √m samples; arrays are component-first
     (·, c, K, nc) so that the exact prefix product inside the chunks is a loop over c, vectorised over
@@ -209,61 +211,65 @@ def preintegrate(
     j = np.arange(c * nc)
     valid = j[None, :] < counts[:, None]  # (K, c·nc); padding = identity rotation, zero weight
     dt_s = np.diff(t, prepend=t[0])[:, None]
-    dtL = _grid(dt_s, K, m, c, nc)[0]  # (c, K, nc)
-    validL = dtL > 0
     b_hat = np.asarray(bias_hat, dtype=float)
     axes = np.asarray(record.gyro_axes)
-    gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
-    th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
-    th *= dtL  # (3, c, K, nc) rotation vector of each sample
-    q = quat_exp_components(th)
-    L = np.empty_like(q)  # prefix products inside each chunk
-    L[:, 0] = q[:, 0]
-    for i in range(1, c):
-        quat_mul_components(L[:, i - 1], q[:, i], out=L[:, i])
-    T = L[:, c - 1]  # (4, K, nc) chunk totals
-    Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
-    Cs[3, :, 0] = 1.0
-    for i in range(1, nc):
-        quat_mul_components(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
-    dR = _matrices(quat_mul_components(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
-    RC = _matrices(Cs)  # (K, nc, 3, 3)
+    if not rotation and not planar:
+        raise ValueError("preintegrate: rotation=False computes the planar summaries alone; it needs planar=True")
     Dt = t[nodes[1:]] - t[nodes[:-1]]
-    eye = np.eye(3)
-
-    # Σ ΔR_mid dt (trapezoid per sample, ΔR_mid = (ΔR_{j−1} + ΔR_j)/2): chunk-local weights on ΔR_j
-    om = 0.5 * dtL
-    om[:-1] += 0.5 * dtL[1:]
-    VL = _monomials(L)  # (10, c, K, nc)
-    Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
-    Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
-    Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
-    # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
-    # small second-order term is rotated by the chunk's middle rotation
-    thd = th * dtL
-    W = np.empty((K, nc, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
-    x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
-    W -= x2[..., None, None] * eye
-    RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
-    corr = (RCm @ W).sum(axis=1) / 12.0
-    J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
-
-    # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
-    N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
-    if np.all(N2 == N2[0]):
-        S_Q = N2[0] * Dt[:, None, None] * eye  # rotation-invariant
-    else:
-        RL = np.tensordot(ROT, VL, axes=(2, 0))  # (3, 3, c, K, nc)
-        RL *= np.sqrt(N2)[None, :, None, None, None] * np.sqrt(dtL)
-        X = RL.transpose(3, 4, 0, 1, 2).reshape(K, nc, 3, 3 * c)
-        S_Q = (RC @ (X @ np.swapaxes(X, 2, 3)) @ np.swapaxes(RC, 2, 3)).sum(axis=1)
-    cov = np.swapaxes(dR, 1, 2) @ S_Q @ dR
+    dR = J = cov = Mt = None
     up = dfdb = up_sigma = g_mag = None
-    if levelling:
-        up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
+    if rotation:
+        dtL = _grid(dt_s, K, m, c, nc)[0]  # (c, K, nc)
+        validL = dtL > 0
+        gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
+        th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
+        th *= dtL  # (3, c, K, nc) rotation vector of each sample
+        q = quat_exp_components(th)
+        L = np.empty_like(q)  # prefix products inside each chunk
+        L[:, 0] = q[:, 0]
+        for i in range(1, c):
+            quat_mul_components(L[:, i - 1], q[:, i], out=L[:, i])
+        T = L[:, c - 1]  # (4, K, nc) chunk totals
+        Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
+        Cs[3, :, 0] = 1.0
+        for i in range(1, nc):
+            quat_mul_components(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
+        dR = _matrices(quat_mul_components(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
+        RC = _matrices(Cs)  # (K, nc, 3, 3)
+        eye = np.eye(3)
+
+        # Σ ΔR_mid dt (trapezoid per sample, ΔR_mid = (ΔR_{j−1} + ΔR_j)/2): chunk-local weights on ΔR_j
+        om = 0.5 * dtL
+        om[:-1] += 0.5 * dtL[1:]
+        VL = _monomials(L)  # (10, c, K, nc)
+        Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
+        Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
+        Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
+        # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
+        # small second-order term is rotated by the chunk's middle rotation
+        thd = th * dtL
+        W = np.empty((K, nc, 3, 3))
+        for a in range(3):
+            for b in range(a, 3):
+                W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
+        x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
+        W -= x2[..., None, None] * eye
+        RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
+        corr = (RCm @ W).sum(axis=1) / 12.0
+        J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
+
+        # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
+        N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
+        if np.all(N2 == N2[0]):
+            S_Q = N2[0] * Dt[:, None, None] * eye  # rotation-invariant
+        else:
+            RL = np.tensordot(ROT, VL, axes=(2, 0))  # (3, 3, c, K, nc)
+            RL *= np.sqrt(N2)[None, :, None, None, None] * np.sqrt(dtL)
+            X = RL.transpose(3, 4, 0, 1, 2).reshape(K, nc, 3, 3 * c)
+            S_Q = (RC @ (X @ np.swapaxes(X, 2, 3)) @ np.swapaxes(RC, 2, 3)).sum(axis=1)
+        cov = np.swapaxes(dR, 1, 2) @ S_Q @ dR
+        if levelling:
+            up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
     dpsi = Z = C = S = None
     if planar:
         idx = np.where(valid, nodes[:-1, None] + 1 + j[None, :], 0)
@@ -283,7 +289,7 @@ def preintegrate(
         dR=dR,
         J=J,
         cov=cov,
-        M=np.swapaxes(Mt, 1, 2),
+        M=None if Mt is None else np.swapaxes(Mt, 1, 2),
         up=up,
         dfdb=dfdb,
         up_sigma=up_sigma,

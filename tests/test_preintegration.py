@@ -247,3 +247,18 @@ def test_single_sample_record_raises():
     rec, _ = generate(ScenarioSpec(duration_s=1.0), 0)
     with pytest.raises(ValueError):
         preintegrate(rec.head(0.0), 0.01)
+
+
+@pytest.mark.parametrize("bin_s", [0.1, 1.0, 7.3])
+def test_planar_summaries_alone_are_those_of_the_full_preintegration(tilted_random_yaw, bin_s):
+    """``rotation=False`` (the planar model's call) computes the planar summaries alone, bit for bit those
+    of the full call, and leaves the rotational and levelling terms out (None)."""
+    rec, _ = tilted_random_yaw
+    kw = {"gyro_noise_density": np.full(3, 1e-5), "yaw_rate_offset": 3e-5, "planar": True}
+    full = preintegrate(rec, bin_s, **kw)
+    alone = preintegrate(rec, bin_s, rotation=False, **kw)
+    for f in ("node_time", "node_index", "dt", "t_mid", "dpsi", "Z", "C", "S", "bias_hat"):
+        assert np.array_equal(getattr(alone, f), getattr(full, f)), f
+    assert all(getattr(alone, f) is None for f in ("dR", "J", "cov", "M", "up", "dfdb", "up_sigma", "specific_force"))
+    with pytest.raises(ValueError, match="planar=True"):
+        preintegrate(rec, bin_s, rotation=False)
