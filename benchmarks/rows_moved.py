@@ -1,12 +1,14 @@
 """How far a re-render moved a report's committed rows: the same runs, made by two versions of the code.
 
-    python benchmarks/rows_moved.py OLD_RUNS_DIR NEW_RUNS_DIR
+    python benchmarks/rows_moved.py OLD_RUNS_DIR NEW_RUNS_DIR [--renamed OLD_CAMPAIGN=NEW_CAMPAIGN ...]
 
 Both directories hold a report's committed runs (``reports/NAME/runs``: one Parquet file per campaign),
 for example a copy taken before ``northbench report NAME`` and the directory after it. Rows are
 matched by run (campaign, point, estimator label, seed index, evaluation time). For every matched row
 whose code identity differs (a recomputed row), it prints the change of the initial heading in units of
-the old row's σ (|Δψ₀|/σ, wrapped) and the relative change of that σ, per estimator label. It also
+the old row's σ (|Δψ₀|/σ, wrapped), the relative change of that σ and of the bound the row is judged
+against, per estimator label. ``--renamed`` matches the rows of a campaign that now has another name
+(configurations moved into a campaign with the same records). It also
 prints the estimator time of those runs in both versions, and the rows that carry an error in either
 version. A speed change that keeps the algorithm should move rows by rounding only; a row that moves
 by more is shown with its truth error, so it can be explained.
@@ -22,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 KEY = ["campaign", "point", "estimator", "seed_index", "t_s"]
-COLUMNS = KEY + ["estimator_name", "code", "error", "wall_time_s", "initial_heading_est_deg", "initial_heading_sigma_deg", "initial_heading_err_deg"]
+COLUMNS = KEY + ["estimator_name", "code", "error", "wall_time_s", "initial_heading_est_deg", "initial_heading_sigma_deg", "initial_heading_err_deg", "bound_initial_deg"]
 
 
 def _load(d: Path) -> pd.DataFrame:
@@ -37,8 +39,11 @@ def main(argv=None) -> int:
     p.add_argument("old", type=Path)
     p.add_argument("new", type=Path)
     p.add_argument("--above", type=float, default=0.01, help="list rows that moved by more than this many σ")
+    p.add_argument("--renamed", action="append", default=[], metavar="OLD=NEW", help="a campaign of the old runs that has another name in the new")
     a = p.parse_args(argv)
     old, new = _load(a.old), _load(a.new)
+    renamed = dict(r.split("=", 1) for r in a.renamed)
+    old["campaign"] = old["campaign"].replace(renamed)
     for name, df in (("old", old), ("new", new)):
         bad = df[df.error.fillna("") != ""]
         if len(bad):
@@ -50,15 +55,20 @@ def main(argv=None) -> int:
         print("no recomputed rows")
         return 0
     dpsi = ((m.initial_heading_est_deg_new - m.initial_heading_est_deg_old) + 180.0) % 360.0 - 180.0
-    m = m.assign(moved=np.abs(dpsi) / m.initial_heading_sigma_deg_old, dsigma=np.abs(m.initial_heading_sigma_deg_new / m.initial_heading_sigma_deg_old - 1.0))
-    print(f"{'estimator':<28} {'rows':>7} {'median':>9} {'p99':>9} {'max':>9} {'>' + format(a.above, 'g') + 'σ':>7} {'max |Δσ|/σ':>11} {'CPU-s old':>10} {'new':>8}")
+    m = m.assign(
+        moved=np.abs(dpsi) / m.initial_heading_sigma_deg_old,
+        dsigma=np.abs(m.initial_heading_sigma_deg_new / m.initial_heading_sigma_deg_old - 1.0),
+        dbound=np.abs(m.bound_initial_deg_new / m.bound_initial_deg_old - 1.0),
+    )
+    print(f"{'estimator':<28} {'rows':>7} {'median':>9} {'p99':>9} {'max':>9} {'>' + format(a.above, 'g') + 'σ':>7} {'max |Δσ|/σ':>11} {'max |Δb|/b':>12} {'CPU-s old':>10} {'new':>8}")
     runs = ["campaign", "point", "seed_index"]
     for label, g in m.groupby("estimator"):
         d = g.moved[np.isfinite(g.moved)]
         t_old = g.groupby(runs).wall_time_s_old.max().sum()
         t_new = g.groupby(runs).wall_time_s_new.max().sum()
         stats = (np.median(d), np.quantile(d, 0.99), d.max()) if len(d) else (np.nan,) * 3
-        print(f"{label:<28} {len(g):>7} {stats[0]:>9.2e} {stats[1]:>9.2e} {stats[2]:>9.2e} {int((d > a.above).sum()):>7} {g.dsigma.max():>11.2e} {t_old:>10.0f} {t_new:>8.0f}")
+        db = g.dbound[np.isfinite(g.dbound)]
+        print(f"{label:<28} {len(g):>7} {stats[0]:>9.2e} {stats[1]:>9.2e} {stats[2]:>9.2e} {int((d > a.above).sum()):>7} {g.dsigma.max():>11.2e} {(db.max() if len(db) else np.nan):>12.2e} {t_old:>10.0f} {t_new:>8.0f}")
     far = m[m.moved > a.above]
     if len(far):
         print(f"rows moved by more than {a.above:g}σ (initial-heading error old → new, deg):")
