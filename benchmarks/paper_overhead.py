@@ -9,7 +9,7 @@ and their rows written to a temporary results store as the campaign's parent pro
 
 - ``generate``: the scenario's record and truth (``scenarios.generate``);
 - ``bounds``: ``scenarios.crlb.bound_model`` and ``heading_bound``;
-- ``registry``: ``estimators.registry.references`` (the entry-point scan behind every load and make);
+- ``registry``: ``estimators.registry.load`` (a name to its class; the entry points are read once per process);
 - ``estimator``: ``Estimator.align``;
 - ``rows``: the rest of ``execute_unit`` (metrics, row building, the aid draws);
 - ``write``: the store write of each run (Parquet, zstd, fsync, rename).
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     _wrap(scen, "generate", acc, "generate", depth["generate"])
     _wrap(crlb, "bound_model", acc, "bounds", depth["bounds"])
     _wrap(crlb, "heading_bound", acc, "bounds", depth["bounds"])
-    _wrap(registry, "references", acc, "registry", depth["registry"])
+    _wrap(registry, "load", acc, "registry", depth["registry"])
     _wrap(Estimator, "align", acc, "estimator", depth["estimator"])
 
     spec = load_spec(a.report)
