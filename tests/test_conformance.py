@@ -180,6 +180,8 @@ def test_registry_reserves_builtin_names_and_reads_plugins_from_entry_points(mon
     # another class is ignored (the built-in loads) and reported, so reports never judge an impostor
     fake = (("isam2", "tests.test_conformance:RenamedSmoother"), ("my-smoother", "tests.test_conformance:RenamedSmoother"))
     monkeypatch.setattr(registry, "_entry_points", lambda path: fake)
+    # a fresh built-in table for this test: references() adds the entry points into the table it is given
+    monkeypatch.setattr(registry, "_builtins", lambda path: dict(registry.BUILTINS))
     assert registry.load("isam2").__name__ == "ISAM2Smoother"
     assert registry.load("my-smoother") is RenamedSmoother
     assert registry.references()["isam2"] == registry.BUILTINS["isam2"]
