@@ -15,7 +15,8 @@ constant or a line of code changes it, editing a comment, a docstring or the lay
 by provably unchanged code are kept). Modules are named without the ``northbench.`` prefix, in the
 hash and in the imports it follows: the same code under another package name is the same code.
 Imports are followed statically through the whole module (function-level imports included),
-restricted to the packages named above; ``NEUTRAL`` modules are left out.
+restricted to the packages named above; ``NEUTRAL`` modules are left out. A compiled (Cython) module
+is fingerprinted by its ``.pyx`` source, installed beside it.
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import importlib.machinery
 import importlib.util
 import inspect
+from pathlib import Path
 
 KEY_HEX = 16
 PREFIX = "northbench."  # the suite's import namespace
@@ -77,8 +80,10 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
         spec = importlib.util.find_spec(real(modname))
     except (ImportError, ValueError):
         return None
-    if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+    if spec is None or not spec.origin:
         return None
+    if not spec.origin.endswith(".py"):
+        return _compiled(spec.origin)
     with open(spec.origin, "rb") as f:
         src = f.read()
     tree = _normalised(src, spec.origin)
@@ -93,6 +98,30 @@ def _parsed(modname: str) -> tuple[str, tuple[str, ...]] | None:
             imports.extend(f"{mod}.{a.name}" for a in node.names)  # `from pkg import submodule`
             imports.extend(_defining_modules(mod, [a.name for a in node.names]))
     return _tree_digest(tree), tuple(sorted(set(imports)))
+
+
+def _compiled(origin: str) -> tuple[str, tuple[str, ...]] | None:
+    """(hash, no imports) of a compiled extension module: of its Cython source beside it (installed with
+    the package), else of the binary itself (safe, but machine-dependent); None for other files."""
+    path = Path(origin)
+    if not path.name.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)):
+        return None
+    pyx = path.parent / (path.name.split(".", 1)[0] + ".pyx")
+    if pyx.is_file():
+        return pyx_digest(pyx.read_bytes()), ()
+    return hashlib.sha256(path.read_bytes()).hexdigest(), ()
+
+
+def pyx_digest(src: bytes) -> str:
+    """A Cython module's fingerprint from its source: blank lines, comment lines (but not the
+    ``# cython:`` directives, which change the code) and trailing blanks left out."""
+    lines = []
+    for line in src.decode("utf-8").splitlines():
+        s = line.rstrip()
+        if not s.strip() or (s.lstrip().startswith("#") and not s.lstrip().startswith("# cython:")):
+            continue
+        lines.append(s)
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()
 
 
 def import_from_module(node: ast.ImportFrom, pkg: str) -> str:
