@@ -1,5 +1,6 @@
 """Installable like a package: one import namespace that a user's own folders cannot shadow, the names
-before 0.2.0 served for one release, and a wheel that works from an empty directory."""
+before 0.2.0 served for one release, and a wheel (with its compiled kernel) that works from an empty
+directory."""
 
 import os
 import subprocess
@@ -98,9 +99,13 @@ def test_the_wheel_installs_into_a_fresh_venv_and_the_main_job_runs_from_an_empt
     assert "northbench/specs/summary.toml" in names and "northbench/compare/cli.py" in names
     assert not any(n.split("/")[0] in ("scenarios", "estimators", "compare") for n in names)  # nothing generic at the top
     assert not any("/runs/" in n or n.endswith(".png") for n in names)  # specs, not rendered reports
+    # the compiled kernel, and its source beside it (its code fingerprint is taken from the source)
+    assert "northbench/estimators/_preintegral_sums.pyx" in names
+    assert any(n.startswith("northbench/estimators/_preintegral_sums.") and n.endswith(".so") for n in names)
     with tarfile.open(sdist) as t:
         members = t.getnames()
     assert any(m.endswith("/reports/summary.toml") for m in members) and any(m.endswith("/LICENSE") for m in members)
+    assert any(m.endswith("/estimators/_preintegral_sums.pyx") for m in members) and any(m.endswith("/setup.py") for m in members)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     pip = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True, timeout=1800)
@@ -112,6 +117,11 @@ def test_the_wheel_installs_into_a_fresh_venv_and_the_main_job_runs_from_an_empt
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     v = subprocess.run([nb, "--version"], cwd=empty, env=env, capture_output=True, text=True, timeout=120)
     assert v.returncode == 0 and v.stdout.strip() == f"northbench {northbench.__version__}", v.stderr
+    fp = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", "from northbench.compare.fingerprint import _parsed; print(_parsed('estimators._preintegral_sums') is not None)"],
+        cwd=empty, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert fp.returncode == 0 and fp.stdout.strip() == "True", fp.stderr[-2000:]
     ls = subprocess.run([nb, "list", "reports"], cwd=empty, env=env, capture_output=True, text=True, timeout=120)
     assert ls.returncode == 0, ls.stderr
     assert "summary" in ls.stdout and "built-in" in ls.stdout and "paper" in ls.stdout
