@@ -144,3 +144,28 @@ def test_the_kernel_is_fingerprinted_by_its_source():
     assert fingerprint.pyx_digest(src + b"\n# a comment\n") == parsed[0]
     assert fingerprint.pyx_digest(src.replace(b"0.25 * (Rp[a]", b"0.5 * (Rp[a]")) != parsed[0]
     assert "estimators._preintegral_sums" in fingerprint.closure(("estimators.preintegration_compiled",))
+
+
+def test_fast_rotation_takes_the_closed_form_and_stays_exact(tilted_random_yaw):
+    """Rates of several rad/s (θ up to ~0.3 rad a sample, past the series' 0.1 rad): ΔR and the
+    covariance still equal the numpy path's and gtsam's, and the bias Jacobian gtsam's through
+    AHRSFactor (the numpy path's second-order J_r is off by O(θ³) there, the compiled pass is not)."""
+    rec, truth = tilted_random_yaw
+    fast = ImuRecord(time=rec.time, gyro=rec.gyro * 60.0, accel=rec.accel)
+    assert float(np.max(np.linalg.norm(fast.gyro, axis=1)) * np.max(np.diff(fast.time))) > 0.1
+    kw = dict(gyro_noise_density=NOISE, bias_hat=BIAS_HAT, levelling=False)
+    a, b = preintegrate(fast, 1.0, **kw), preintegrate_compiled(fast, 1.0, **kw)
+    for name in ("dR", "M", "cov"):
+        assert _rel(getattr(b, name), getattr(a, name)) <= 1e-12, name
+    p = _params()
+    pims = gtsam_bins(fast, b.node_index, p, BIAS_HAT)
+    assert max(rot_angle(pim.deltaRij().matrix(), b.dR[k]) for k, pim in enumerate(pims)) <= 1e-9
+    values = gtsam.Values()
+    values.insert(0, gtsam.Rot3())
+    values.insert(1, gtsam.Rot3.Expmap(np.array([0.3, -0.2, 0.1])))
+    values.insert(2, BIAS_HAT + np.array([4e-3, -3e-3, 5e-3]))
+    for k in (0, b.K // 2, b.K - 1):
+        ours = gtsam.PreintegratedAhrsMeasurements(p, BIAS_HAT, float(b.dt[k]), gtsam.Rot3(b.dR[k]), b.J[k], b.cov[k])
+        e_g = gtsam.AHRSFactor(0, 1, 2, pims[k]).unwhitenedError(values)
+        e_o = gtsam.AHRSFactor(0, 1, 2, ours).unwhitenedError(values)
+        np.testing.assert_allclose(e_o, e_g, atol=1e-11)
