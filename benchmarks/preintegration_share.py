@@ -1,13 +1,13 @@
-"""What preintegration costs in each of the paper's lm configurations, and what the compiled pass would.
+"""What preintegration costs in each of the paper's lm configurations, by the compiled and the numpy kernel.
 
     python benchmarks/preintegration_share.py [--repeat 3] [--skip-fine-spatial]
 
 One run per configuration of benchmarks/paper_runs.py (the paper's record, five evaluation times), with
-``preintegration.preintegrate`` wrapped wherever the estimators imported it: each call is timed, and
-the same call is then made again by ``preintegrate_compiled`` (rotation and levelling summaries) and
-timed too, outside the run, so the run's results are the numpy path's. Calls for the planar summaries
-alone (``rotation=False``) have no compiled counterpart and are counted as they are. The last line
-multiplies by the runs of reports/paper.toml: the estimator CPU-s the compiled pass would save a render.
+``preintegration.preintegrate`` wrapped wherever the estimators imported it: each call is timed (the
+compiled kernel, what the run uses), and the same call is then made again with ``kernel="numpy"`` and
+timed too, outside the run's clock. Calls for the planar summaries alone (``rotation=False``) are the
+same for both kernels and counted as they are. The last line multiplies by the runs of
+reports/paper.toml: the estimator CPU-s the compiled kernel saves a render against the numpy one.
 """
 
 from __future__ import annotations
@@ -30,24 +30,22 @@ def main(argv=None) -> int:
 
     import northbench.estimators as pkg
     from northbench.estimators import preintegration
-    from northbench.estimators.preintegration_compiled import preintegrate_compiled
     from northbench.estimators.registry import make
     from northbench.scenarios import ScenarioSpec, generate
 
-    numpy_path = preintegration.preintegrate
+    numpy_path = preintegration.preintegrate  # the function the estimators imported (compiled kernel by default)
     calls: list[tuple[float, float | None]] = []  # (numpy s, compiled s or None)
 
     def timed(record, bin_s, **kw):
         t0 = time.perf_counter()
         out = numpy_path(record, bin_s, **kw)
-        t_numpy = time.perf_counter() - t0
-        t_comp = None
-        if kw.get("rotation", True) and not kw.get("planar", False):
-            ckw = {k: v for k, v in kw.items() if k in ("gyro_noise_density", "accel_noise_density", "bias_hat", "levelling")}
-            t0 = time.perf_counter()
-            preintegrate_compiled(record, bin_s, **ckw)
-            t_comp = time.perf_counter() - t0
-        calls.append((t_numpy, t_comp))
+        t_comp = time.perf_counter() - t0
+        if not kw.get("rotation", True):
+            calls.append((t_comp, None))  # planar summaries alone: one code for both kernels
+            return out
+        t0 = time.perf_counter()
+        numpy_path(record, bin_s, **kw, kernel="numpy")
+        calls.append((time.perf_counter() - t0, t_comp))
         return out
 
     patched = []
@@ -83,13 +81,13 @@ def main(argv=None) -> int:
             comp = sum(c for _, c in calls if c is not None)
             npy_all = sum(n for n, _ in calls)
             npy_repl = sum(n for n, c in calls if c is not None)
-            run_time = wall - comp  # the compiled calls ran inside the run's clock
+            run_time = wall - npy_repl  # the numpy calls ran inside the wrapper, outside the run proper
             row = (run_time, npy_all, npy_repl - comp, len(calls))
             best = row if best is None or row[0] < best[0] else best
         run_time, npy_all, saved, n = best
         total_saved += saved * runs
-        print(f"{label:22s} {run_time:7.3f}s {npy_all:7.3f}s {npy_all - saved:8.3f}s {saved / run_time:6.1%}   {n}")
-    print(f"the paper's estimator CPU-s the compiled pass would save at 500 runs per point: {total_saved:.0f}")
+        print(f"{label:22s} {run_time:7.3f}s {npy_all:7.3f}s {npy_all - saved:8.3f}s {saved / (run_time + saved):6.1%}   {n}")  # of the run by the numpy kernel
+    print(f"the paper's estimator CPU-s the compiled kernel saves against the numpy one at 500 runs per point: {total_saved:.0f}")
     return 0
 
 

@@ -49,19 +49,17 @@ def bench_preintegration(rows, quick):
     p = gtsam.PreintegratedRotationParams()
     p.setGyroscopeCovariance(np.diag(N**2))
 
-    def ours():  # what gtsam computes: ΔR, bias Jacobian, covariance (and the Earth-rate matrix M)
-        return preintegrate(rec, 1.0, gyro_noise_density=N, levelling=False)
+    def ours():  # what gtsam computes: ΔR, bias Jacobian, covariance (and the Earth-rate matrix M), numpy kernel
+        return preintegrate(rec, 1.0, gyro_noise_density=N, levelling=False, kernel="numpy")
 
     def ours_full():  # plus the levelling summaries every spatial estimator uses
-        return preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=np.asarray(tr.sensor.accel.noise_density))
+        return preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=np.asarray(tr.sensor.accel.noise_density), kernel="numpy")
 
-    from northbench.estimators.preintegration_compiled import preintegrate_compiled
-
-    def compiled():  # the same, by the compiled per-sample pass (not yet what the estimators call)
-        return preintegrate_compiled(rec, 1.0, gyro_noise_density=N, levelling=False)
+    def compiled():  # the same by the compiled per-sample pass: what the estimators call
+        return preintegrate(rec, 1.0, gyro_noise_density=N, levelling=False)
 
     def compiled_full():
-        return preintegrate_compiled(rec, 1.0, gyro_noise_density=N, accel_noise_density=np.asarray(tr.sensor.accel.noise_density))
+        return preintegrate(rec, 1.0, gyro_noise_density=N, accel_noise_density=np.asarray(tr.sensor.accel.noise_density))
 
     def theirs():
         out = []
@@ -81,12 +79,12 @@ def bench_preintegration(rows, quick):
     bins, pims = ours(), theirs()
     err = max(np.linalg.norm(gtsam.Rot3.Logmap(pims[k].deltaRij().between(gtsam.Rot3(bins.dR[k])))) for k in range(600))
     cov = max(np.linalg.norm(pims[k].preintMeasCov() - bins.cov[k]) / np.linalg.norm(pims[k].preintMeasCov()) for k in range(600))
-    rows.append(("preintegration, 60,000 samples into 1-s bins: dR, bias Jacobian, covariance (numpy vs gtsam fed sample by sample)", f"{a*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/a:.1f}x faster", f"max dR difference {err:.1e} rad, covariance {cov:.0e} relative", ">= 30x"))
+    rows.append(("preintegration, 60,000 samples into 1-s bins: dR, bias Jacobian, covariance (numpy kernel vs gtsam fed sample by sample)", f"{a*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/a:.1f}x faster", f"max dR difference {err:.1e} rad, covariance {cov:.0e} relative", ">= 30x"))
     rows.append(("same, with the levelling summaries (accelerometer) every spatial estimator uses", f"{c*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/c:.1f}x faster", "", ""))
     cb = compiled()
     err_c = max(np.linalg.norm(gtsam.Rot3.Logmap(pims[k].deltaRij().between(gtsam.Rot3(cb.dR[k])))) for k in range(600))
     cov_c = max(np.linalg.norm(pims[k].preintMeasCov() - cb.cov[k]) / np.linalg.norm(pims[k].preintMeasCov()) for k in range(600))
-    rows.append(("preintegration as above by the compiled per-sample pass (estimators._preintegral_sums, Cython)", f"{d*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/d:.1f}x faster", f"max dR difference {err_c:.1e} rad, covariance {cov_c:.0e} relative", ">= 30x"))
+    rows.append(("preintegration as above by the compiled kernel (estimators._preintegral_sums, Cython; what the estimators call)", f"{d*1e3:.1f} ms vs {b*1e3:.1f} ms", f"{b/d:.1f}x faster", f"max dR difference {err_c:.1e} rad, covariance {cov_c:.0e} relative", ">= 30x"))
     rows.append(("same, with the levelling summaries, compiled against numpy", f"{e*1e3:.1f} ms vs {c*1e3:.1f} ms", f"{c/e:.1f}x faster", "", ""))
 
 

@@ -15,10 +15,19 @@ Per bin k (nodes at sample indices n_k; bin k holds samples n_k+1 .. n_{k+1}, se
 - planar summaries (with ``planar=True``) for a single horizontal gyro (x) and a yaw gyro (z): ``dpsi`` = ∫ω_z, ``Z`` = ∫ω_x,
   ``C`` = ∫cos Δψ(τ)dτ and ``S`` = ∫sin Δψ(τ)dτ with Δψ the yaw turned since the bin start.
 
-Vectorised numpy, no Python loop per sample: exact prefix products of per-sample quaternions in
-chunks of ≈ √m samples (a loop over the position in the chunk, vectorised over all chunks), then over
-the chunks of a bin; sums are taken in each chunk's start frame and rotated once per chunk. Matches
-gtsam.PreintegratedAhrsMeasurements fed the same samples (ΔR and covariance to 1e-9).
+Two kernels compute the rotation and levelling summaries (``kernel=``):
+
+- ``"compiled"`` (the default, what every estimator uses): one loop over the samples of every bin in
+  compiled code (``estimators._preintegral_sums``, Cython), with each sample's exact J_r in the bias
+  Jacobian and ∫ΔR taken per sample in ``dfdb``;
+- ``"numpy"`` (vectorised, no Python loop per sample; the tests' reference): exact prefix products of
+  per-sample quaternions in chunks of ≈ √m samples (a loop over the position in the chunk, vectorised
+  over all chunks), then over the chunks of a bin, sums taken in each chunk's start frame and rotated
+  once per chunk; J_r expanded to second order and ``dfdb`` by the midpoint rule over the chunks.
+
+Both match gtsam.PreintegratedAhrsMeasurements fed the same samples (ΔR and covariance to 1e-9); ΔR,
+M, the covariance and ``up`` agree with each other to rounding (tests/test_preintegration_compiled.py).
+The planar summaries are one vectorised cumulative sum, the same for both.
 """
 
 from __future__ import annotations
@@ -30,8 +39,11 @@ import numpy as np
 from northbench.scenarios.record import ImuRecord
 from northbench.scenarios.geometry import node_indices, quat_exp_components, quat_mul_components, skew
 
+from ._preintegral_sums import bin_sums
+
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
+KERNELS = ("compiled", "numpy")
 
 
 @dataclass
@@ -169,6 +181,129 @@ def _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_densi
     return up, G, sigma_f / np.where(g_mag > 0, g_mag, 1.0), g_mag
 
 
+def _chunks(counts: np.ndarray) -> tuple[int, int]:
+    """(c, nc): chunks of c ≈ √m samples, nc of them to a bin of m = max(counts) samples."""
+    m = int(counts.max())
+    c = max(1, int(np.ceil(np.sqrt(m))))
+    return c, -(-m // c)
+
+
+def _rotation_numpy(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_density, levelling):
+    """(ΔR, J, cov, M, up, dfdb, up_sigma, |f̄|) by the chunked numpy prefix products.
+
+    Layout: each bin's samples form ``nc`` chunks of ``c`` ≈ √m samples; arrays are component-first
+    (·, c, K, nc) so that the exact prefix product inside the chunks is a loop over c, vectorised over
+    all chunks, and the chunk starts a loop over nc, vectorised over bins. Sums over a bin are taken
+    in the chunk-start frame and rotated once per chunk.
+    """
+    K = nodes.size - 1
+    m = int(counts.max())
+    c, nc = _chunks(counts)
+    dt_s = np.diff(t, prepend=t[0])[:, None]
+    dtL = _grid(dt_s, K, m, c, nc)[0]  # (c, K, nc); padding = identity rotation, zero weight
+    validL = dtL > 0
+    gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
+    th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
+    th *= dtL  # (3, c, K, nc) rotation vector of each sample
+    q = quat_exp_components(th)
+    L = np.empty_like(q)  # prefix products inside each chunk
+    L[:, 0] = q[:, 0]
+    for i in range(1, c):
+        quat_mul_components(L[:, i - 1], q[:, i], out=L[:, i])
+    T = L[:, c - 1]  # (4, K, nc) chunk totals
+    Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
+    Cs[3, :, 0] = 1.0
+    for i in range(1, nc):
+        quat_mul_components(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
+    dR = _matrices(quat_mul_components(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
+    RC = _matrices(Cs)  # (K, nc, 3, 3)
+    eye = np.eye(3)
+
+    # Σ ΔR_mid dt (trapezoid per sample, ΔR_mid = (ΔR_{j−1} + ΔR_j)/2): chunk-local weights on ΔR_j
+    om = 0.5 * dtL
+    om[:-1] += 0.5 * dtL[1:]
+    VL = _monomials(L)  # (10, c, K, nc)
+    Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
+    Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
+    Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
+    # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
+    # small second-order term is rotated by the chunk's middle rotation
+    thd = th * dtL
+    W = np.empty((K, nc, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
+    x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
+    W -= x2[..., None, None] * eye
+    RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
+    corr = (RCm @ W).sum(axis=1) / 12.0
+    J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
+
+    # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
+    if np.all(N2 == N2[0]):
+        S_Q = N2[0] * Dt[:, None, None] * eye  # rotation-invariant
+    else:
+        RL = np.tensordot(ROT, VL, axes=(2, 0))  # (3, 3, c, K, nc)
+        RL *= np.sqrt(N2)[None, :, None, None, None] * np.sqrt(dtL)
+        X = RL.transpose(3, 4, 0, 1, 2).reshape(K, nc, 3, 3 * c)
+        S_Q = (RC @ (X @ np.swapaxes(X, 2, 3)) @ np.swapaxes(RC, 2, 3)).sum(axis=1)
+    cov = np.swapaxes(dR, 1, 2) @ S_Q @ dR
+    up = dfdb = up_sigma = g_mag = None
+    if levelling:
+        up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
+    return dR, J, cov, np.swapaxes(Mt, 1, 2), up, dfdb, up_sigma, g_mag
+
+
+def _rotation_compiled(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_density, levelling):
+    """(ΔR, J, cov, M, up, dfdb, up_sigma, |f̄|) by one compiled pass over the samples
+    (``_preintegral_sums.bin_sums``: per bin ΔR, Mᵀ = ∫ΔR, Σ ΔR_j Jr(θ_j) dt_j, Σ ΔR_j diag(N²) ΔR_jᵀ dt_j,
+    ∫f0, ∫[f0]×(∫ΔR) and the first-difference scatter of f0)."""
+    K = nodes.size - 1
+    a_axes = np.asarray(record.accel_axes, dtype=bool)
+    anisotropic = not np.all(N2 == N2[0])
+    dR, Mt, JS, SQ, G = (np.zeros((K, 3, 3)) for _ in range(5))
+    F = np.zeros((K, 3))
+    ss = np.zeros(K)
+    accel = np.ascontiguousarray(record.accel, dtype=float) if levelling else np.zeros((1, 3))
+    bin_sums(
+        np.ascontiguousarray(record.gyro, dtype=float), np.ascontiguousarray(t, dtype=float),
+        nodes.astype(np.int64), axes.view(np.uint8), np.where(axes, b_hat, 0.0), N2,
+        accel, a_axes.view(np.uint8), anisotropic, levelling, dR, Mt, JS, SQ, F, G, ss,
+    )
+    dRT = np.swapaxes(dR, 1, 2)
+    S_Q = SQ if anisotropic else N2[0] * Dt[:, None, None] * np.eye(3)
+    up = dfdb = up_sigma = g_mag = None
+    if levelling:
+        mean_f = F / Dt[:, None]
+        g_mag = np.linalg.norm(mean_f, axis=1)
+        unit = np.where(g_mag > 0, g_mag, 1.0)
+        up = mean_f / unit[:, None]
+        dfdb = G / Dt[:, None, None]
+        scatter = np.sqrt(ss / np.maximum(2 * 3 * (counts - 1), 1))
+        vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
+        up_sigma = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts)) / unit
+    return dR, -dRT @ JS, dRT @ S_Q @ dR, np.swapaxes(Mt, 1, 2), up, dfdb, up_sigma, g_mag
+
+
+def _planar(record, t, nodes, counts, b_hat, axes, yaw_rate_offset, Dt):
+    """(Δψ, Z, C, S) of each bin: ∫ω_z, ∫ω_x, ∫cos Δψ(τ)dτ, ∫sin Δψ(τ)dτ (rad, rad, s, s)."""
+    c, nc = _chunks(counts)
+    j = np.arange(c * nc)  # the numpy kernel's padded grid (padding has zero weight)
+    valid = j[None, :] < counts[:, None]
+    dt_s = np.diff(t, prepend=t[0])
+    idx = np.where(valid, nodes[:-1, None] + 1 + j[None, :], 0)
+    dts = np.where(valid, dt_s[idx], 0.0)
+    wz = (np.where(axes[2], record.gyro[:, 2], 0.0) - b_hat[2] * axes[2])[idx] + yaw_rate_offset
+    wz = np.where(valid, wz, 0.0)
+    wx = np.where(valid, (np.where(axes[0], record.gyro[:, 0], 0.0) - b_hat[0] * axes[0])[idx], 0.0)
+    psi_mid = np.cumsum(wz * dts, axis=1) - 0.5 * wz * dts
+    C = (np.cos(psi_mid) * dts).sum(1)
+    S = (np.sin(psi_mid) * dts).sum(1)
+    dpsi = (wz * dts).sum(1) - yaw_rate_offset * Dt
+    Z = (wx * dts).sum(1)
+    return dpsi, Z, C, S
+
+
 def preintegrate(
     record: ImuRecord,
     bin_s: float,
@@ -180,6 +315,7 @@ def preintegrate(
     planar: bool = False,
     levelling: bool = True,
     rotation: bool = True,
+    kernel: str = "compiled",
 ) -> Bins:
     """Summarise ``record`` into bins of ``bin_s`` seconds.
 
@@ -189,99 +325,32 @@ def preintegrate(
     up_sigma and specific_force are then None); ``planar`` also computes the planar summaries (else None), with
     yaw_rate_offset (rad/s) added to ω_z for the planar Δψ(τ) (Ω·sin L makes it the heading change
     relative to north). ``rotation=False`` (with ``planar``) computes the planar summaries alone: dR, J,
-    cov, M and the levelling terms are then None (the planar model uses none of them).
-
-    Layout: each bin's samples form ``nc`` chunks of ``c`` ≈ √m samples; arrays are component-first
-    (·, c, K, nc) so that the exact prefix product inside the chunks is a loop over c, vectorised over
-    all chunks, and the chunk starts a loop over nc, vectorised over bins. Sums over a bin are taken
-    in the chunk-start frame and rotated once per chunk.
+    cov, M and the levelling terms are then None (the planar model uses none of them). ``kernel``:
+    "compiled" or "numpy" for the rotation and levelling summaries (module docstring).
     """
     if not (MIN_BIN_S <= bin_s <= MAX_BIN_S):
         raise ValueError(f"bin length {bin_s} s outside [{MIN_BIN_S}, {MAX_BIN_S}] s")
+    if kernel not in KERNELS:
+        raise ValueError(f"preintegrate: kernel {kernel!r} is not one of {', '.join(KERNELS)}")
     t = record.time
     n = t.size
     if n < 2 or n - 1 < max(1, int(round(bin_s * record.rate_hz))):
         raise ValueError(f"record of {record.duration:.3g} s is shorter than one bin of {bin_s} s")
-    nodes = node_indices(n, record.rate_hz, bin_s)
-    K = nodes.size - 1
-    counts = np.diff(nodes)
-    m = int(counts.max())
-    c = max(1, int(np.ceil(np.sqrt(m))))
-    nc = -(-m // c)
-    j = np.arange(c * nc)
-    valid = j[None, :] < counts[:, None]  # (K, c·nc); padding = identity rotation, zero weight
-    dt_s = np.diff(t, prepend=t[0])[:, None]
-    b_hat = np.asarray(bias_hat, dtype=float)
-    axes = np.asarray(record.gyro_axes)
     if not rotation and not planar:
         raise ValueError("preintegrate: rotation=False computes the planar summaries alone; it needs planar=True")
+    nodes = node_indices(n, record.rate_hz, bin_s)
+    counts = np.diff(nodes)
     Dt = t[nodes[1:]] - t[nodes[:-1]]
-    dR = J = cov = Mt = None
-    up = dfdb = up_sigma = g_mag = None
+    b_hat = np.asarray(bias_hat, dtype=float)
+    axes = np.asarray(record.gyro_axes, dtype=bool)
+    dR = J = cov = M = up = dfdb = up_sigma = g_mag = None
     if rotation:
-        dtL = _grid(dt_s, K, m, c, nc)[0]  # (c, K, nc)
-        validL = dtL > 0
-        gyro = record.gyro if axes.all() else np.where(axes, record.gyro, 0.0)
-        th = _grid(gyro - np.where(axes, b_hat, 0.0), K, m, c, nc)
-        th *= dtL  # (3, c, K, nc) rotation vector of each sample
-        q = quat_exp_components(th)
-        L = np.empty_like(q)  # prefix products inside each chunk
-        L[:, 0] = q[:, 0]
-        for i in range(1, c):
-            quat_mul_components(L[:, i - 1], q[:, i], out=L[:, i])
-        T = L[:, c - 1]  # (4, K, nc) chunk totals
-        Cs = np.zeros_like(T)  # chunk starts: exclusive prefix over the chunks of a bin
-        Cs[3, :, 0] = 1.0
-        for i in range(1, nc):
-            quat_mul_components(Cs[:, :, i - 1], T[:, :, i - 1], out=Cs[:, :, i])
-        dR = _matrices(quat_mul_components(Cs[:, :, nc - 1], T[:, :, nc - 1]))  # (K, 3, 3)
-        RC = _matrices(Cs)  # (K, nc, 3, 3)
-        eye = np.eye(3)
-
-        # Σ ΔR_mid dt (trapezoid per sample, ΔR_mid = (ΔR_{j−1} + ΔR_j)/2): chunk-local weights on ΔR_j
-        om = 0.5 * dtL
-        om[:-1] += 0.5 * dtL[1:]
-        VL = _monomials(L)  # (10, c, K, nc)
-        Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
-        Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
-        Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
-        # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
-        # small second-order term is rotated by the chunk's middle rotation
-        thd = th * dtL
-        W = np.empty((K, nc, 3, 3))
-        for a in range(3):
-            for b in range(a, 3):
-                W[..., a, b] = W[..., b, a] = _wsum(th[a : a + 1], thd[b])[0]
-        x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
-        W -= x2[..., None, None] * eye
-        RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
-        corr = (RCm @ W).sum(axis=1) / 12.0
-        J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
-
-        # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
         N2 = np.where(axes, np.asarray(gyro_noise_density, dtype=float) ** 2, 0.0)
-        if np.all(N2 == N2[0]):
-            S_Q = N2[0] * Dt[:, None, None] * eye  # rotation-invariant
-        else:
-            RL = np.tensordot(ROT, VL, axes=(2, 0))  # (3, 3, c, K, nc)
-            RL *= np.sqrt(N2)[None, :, None, None, None] * np.sqrt(dtL)
-            X = RL.transpose(3, 4, 0, 1, 2).reshape(K, nc, 3, 3 * c)
-            S_Q = (RC @ (X @ np.swapaxes(X, 2, 3)) @ np.swapaxes(RC, 2, 3)).sum(axis=1)
-        cov = np.swapaxes(dR, 1, 2) @ S_Q @ dR
-        if levelling:
-            up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
+        summaries = _rotation_compiled if kernel == "compiled" else _rotation_numpy
+        dR, J, cov, M, up, dfdb, up_sigma, g_mag = summaries(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_density, levelling)
     dpsi = Z = C = S = None
     if planar:
-        idx = np.where(valid, nodes[:-1, None] + 1 + j[None, :], 0)
-        dts = np.where(valid, dt_s[:, 0][idx], 0.0)
-        wz = (np.where(axes[2], record.gyro[:, 2], 0.0) - b_hat[2] * axes[2])[idx] + yaw_rate_offset
-        wz = np.where(valid, wz, 0.0)
-        wx = np.where(valid, (np.where(axes[0], record.gyro[:, 0], 0.0) - b_hat[0] * axes[0])[idx], 0.0)
-        psi_mid = np.cumsum(wz * dts, axis=1) - 0.5 * wz * dts
-        C = (np.cos(psi_mid) * dts).sum(1)
-        S = (np.sin(psi_mid) * dts).sum(1)
-        dpsi = (wz * dts).sum(1) - yaw_rate_offset * Dt
-        Z = (wx * dts).sum(1)
+        dpsi, Z, C, S = _planar(record, t, nodes, counts, b_hat, axes, yaw_rate_offset, Dt)
     return Bins(
         node_time=t[nodes],
         node_index=nodes,
@@ -289,7 +358,7 @@ def preintegrate(
         dR=dR,
         J=J,
         cov=cov,
-        M=None if Mt is None else np.swapaxes(Mt, 1, 2),
+        M=M,
         up=up,
         dfdb=dfdb,
         up_sigma=up_sigma,

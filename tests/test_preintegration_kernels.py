@@ -1,4 +1,5 @@
-"""The compiled preintegration pass against the numpy path, gtsam and finite differences.
+"""The two preintegration kernels: the compiled pass (the default) against the numpy path, gtsam and
+finite differences.
 
 What each comparison can hold it to: ΔR, M, the covariance and the levelling direction are the same
 sums in another order (rounding: 1e-12); the bias Jacobian is exact per sample here and second-order in
@@ -10,6 +11,7 @@ specific force decides between them.
 from __future__ import annotations
 
 import importlib.util
+from functools import partial
 from pathlib import Path
 
 import gtsam
@@ -19,13 +21,14 @@ from scipy.spatial.transform import Rotation
 
 from northbench.compare import fingerprint
 from northbench.estimators.preintegration import preintegrate
-from northbench.estimators.preintegration_compiled import preintegrate_compiled
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.record import ImuRecord
 
 from .test_preintegration import BIAS_HAT, NOISE, _params, gtsam_bins, rot_angle
 
 VRW = np.array([1e-3, 2e-3, 1.5e-3])  # m/s/√s
+preintegrate_compiled = partial(preintegrate, kernel="compiled")
+preintegrate_numpy = partial(preintegrate, kernel="numpy")
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +46,7 @@ def _rel(a, b):
 def test_the_same_sums_as_the_numpy_path(tilted_random_yaw, bin_s, noise):
     rec, _ = tilted_random_yaw
     kw = dict(gyro_noise_density=noise, accel_noise_density=VRW, bias_hat=BIAS_HAT)
-    a, b = preintegrate(rec, bin_s, **kw), preintegrate_compiled(rec, bin_s, **kw)
+    a, b = preintegrate_numpy(rec, bin_s, **kw), preintegrate_compiled(rec, bin_s, **kw)
     for name in ("node_time", "node_index", "dt", "t_mid"):
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
     # the same products and sums, associated differently: rounding of ≤ 6,000 terms
@@ -102,9 +105,9 @@ def test_levelling_sensitivity_by_finite_difference(tilted_random_yaw, bin_s):
         bins = fn(rec, bin_s, bias_hat=b)
         return bins.up * bins.specific_force[:, None]
 
-    for fn, tol in ((preintegrate_compiled, 1e-4), (preintegrate, 3e-3)):
+    for fn, tol in ((preintegrate_compiled, 1e-4), (preintegrate_numpy, 3e-3)):
         fd = np.stack([(mean_force(fn, BIAS_HAT + h * e) - mean_force(fn, BIAS_HAT - h * e)) / (2 * h) for e in np.eye(3)], axis=-1)
-        assert _rel(fn(rec, bin_s, bias_hat=BIAS_HAT).dfdb, fd) <= tol, fn.__name__
+        assert _rel(fn(rec, bin_s, bias_hat=BIAS_HAT).dfdb, fd) <= tol, fn.keywords["kernel"]
 
 
 def test_missing_axes_and_an_uneven_clock(tilted_random_yaw):
@@ -120,17 +123,20 @@ def test_missing_axes_and_an_uneven_clock(tilted_random_yaw):
     accel[:, 2] = np.nan
     odd = ImuRecord(time=t, gyro=gyro, accel=accel, gyro_axes=(True, False, True), accel_axes=(True, True, False))
     kw = dict(gyro_noise_density=NOISE, accel_noise_density=VRW, bias_hat=BIAS_HAT)
-    a, b = preintegrate(odd, 1.0, **kw), preintegrate_compiled(odd, 1.0, **kw)
+    a, b = preintegrate_numpy(odd, 1.0, **kw), preintegrate_compiled(odd, 1.0, **kw)
     for name in ("dR", "M", "cov", "up", "up_sigma", "specific_force", "J"):
         assert np.isfinite(getattr(b, name)).all(), name
         assert _rel(getattr(b, name), getattr(a, name)) <= (1e-8 if name == "J" else 1e-12), name
 
 
-def test_arguments_refused_as_by_the_numpy_path(tilted_random_yaw):
+def test_the_estimators_use_the_compiled_pass(tilted_random_yaw):
     rec, _ = tilted_random_yaw
-    for bin_s in (0.001, 61.0, 1e4):
-        with pytest.raises(ValueError, match="bin length"):
-            preintegrate_compiled(rec, bin_s)
+    kw = dict(gyro_noise_density=NOISE, accel_noise_density=VRW, bias_hat=BIAS_HAT)
+    a, b = preintegrate(rec, 1.0, **kw), preintegrate_compiled(rec, 1.0, **kw)
+    for name in ("dR", "J", "cov", "M", "dfdb", "up"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    with pytest.raises(ValueError, match="kernel 'fortran' is not one of compiled, numpy"):
+        preintegrate(rec, 1.0, kernel="fortran")
 
 
 def test_the_kernel_is_fingerprinted_by_its_source():
@@ -143,7 +149,7 @@ def test_the_kernel_is_fingerprinted_by_its_source():
     assert parsed[0] == fingerprint.pyx_digest(src)
     assert fingerprint.pyx_digest(src + b"\n# a comment\n") == parsed[0]
     assert fingerprint.pyx_digest(src.replace(b"0.25 * (Rp[a]", b"0.5 * (Rp[a]")) != parsed[0]
-    assert "estimators._preintegral_sums" in fingerprint.closure(("estimators.preintegration_compiled",))
+    assert "estimators._preintegral_sums" in fingerprint.closure(("estimators.preintegration",))
 
 
 def test_fast_rotation_takes_the_closed_form_and_stays_exact(tilted_random_yaw):
@@ -154,7 +160,7 @@ def test_fast_rotation_takes_the_closed_form_and_stays_exact(tilted_random_yaw):
     fast = ImuRecord(time=rec.time, gyro=rec.gyro * 60.0, accel=rec.accel)
     assert float(np.max(np.linalg.norm(fast.gyro, axis=1)) * np.max(np.diff(fast.time))) > 0.1
     kw = dict(gyro_noise_density=NOISE, bias_hat=BIAS_HAT, levelling=False)
-    a, b = preintegrate(fast, 1.0, **kw), preintegrate_compiled(fast, 1.0, **kw)
+    a, b = preintegrate_numpy(fast, 1.0, **kw), preintegrate_compiled(fast, 1.0, **kw)
     for name in ("dR", "M", "cov"):
         assert _rel(getattr(b, name), getattr(a, name)) <= 1e-12, name
     p = _params()
