@@ -160,11 +160,12 @@ def test_align_stops_at_its_deadline(good, monkeypatch, capsys):
     import northbench.estimators.deadline as dl
     from northbench.compare.cli import main
 
-    monkeypatch.setattr(dl, "expected_seconds", lambda n, T, b=None: 0.05)
+    # a budget far under what isam2 needs on this 2-min record (~0.04 s of CPU), a few timer ticks
+    monkeypatch.setattr(dl, "expected_seconds", lambda n, T, b=None: 0.005)
     assert main(["align", str(good), "--latitude", "40", "--json"]) == 2
     cap = capsys.readouterr()
     (line,) = [ln for ln in cap.err.splitlines() if ln.strip()]
-    assert line.startswith(f"northbench: error: {good}: isam2 on 12001 samples") and "stopped after 0.05 s" in line
+    assert line.startswith(f"northbench: error: {good}: isam2 on 12001 samples") and "stopped after 0.005 s" in line
     assert "stopped after" in json.loads(cap.out)["error"]
 
 

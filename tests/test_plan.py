@@ -27,9 +27,9 @@ def nb(*args):
 def test_six_motions_over_ten_minutes_within_two_seconds():
     s = sensor_model("tactical")
     pl.plan(s, 40.0, ("static",), duration_s=60.0)  # imports and caches warm
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # the process's own CPU time: the machine's other load does not count
     plans = pl.plan(s, 40.0, pl.DEFAULT_MOTIONS, duration_s=600.0)
-    assert time.perf_counter() - t0 <= 2.0
+    assert time.process_time() - t0 <= 2.0
     assert len(plans) == 6
     for p in plans:
         fin = np.isfinite(p.sigma_deg)

@@ -209,12 +209,12 @@ def test_no_false_alarm_on_simulated_logs(tmp_path, case, rate_hz):
 
 
 def test_deadline_stops_a_run():
-    t0 = time.monotonic()
+    t0 = time.process_time()  # the deadline counts CPU time, so does this (a loaded machine stretches wall time)
     with pytest.raises(DeadlineExceeded) as ei:
         with run_deadline(0.2, "spin on nothing"):
             while True:
                 sum(range(1000))
-    took = time.monotonic() - t0
+    took = time.process_time() - t0
     assert 0.19 < took < 1.0
     msg = str(ei.value)
     assert "\n" not in msg and msg.startswith("spin on nothing: stopped after 0.2 s")
