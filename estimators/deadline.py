@@ -6,7 +6,10 @@ loaded machine a run that waits for a core is not a run that costs too much. It 
 ``setitimer(ITIMER_PROF)``, so it can
 interrupt only in the main thread of a process on a POSIX system; anywhere else (a worker thread,
 Windows) it does nothing and the block runs to completion. The exception is raised between Python
-bytecodes, so a single long call into compiled code is interrupted when that call returns.
+bytecodes, so a single long call into compiled code is interrupted when that call returns. Where the
+raise lands in code that cannot pass it on (a garbage-collector callback, a ``__del__``: Python
+reports it as unraisable and goes on), the timer fires again after another ``seconds`` of CPU time,
+until the block has ended.
 
 ``expected_seconds(n_samples, duration_s, bin_s)`` is a generous bound on a run's CPU time for a
 record's size, to be passed as the deadline.
@@ -66,20 +69,26 @@ def run_deadline(seconds: float, what: str) -> Iterator[None]:
         yield
         return
 
+    active, fired = [True], [0]
+
     def on_alarm(signum, frame):
+        if not active[0]:
+            return
+        fired[0] += 1
         raise DeadlineExceeded(
-            f"{what}: stopped after {seconds:.3g} s of CPU time, {SAFETY_FACTOR:g}× the time expected for a record of this size; "
+            f"{what}: stopped after {seconds * fired[0]:.3g} s of CPU time, {SAFETY_FACTOR:g}× the time expected for a record of this size; "
             "the record is probably not what it claims (check its time units and rate), or run it with a faster estimator"
         )
 
     old_handler = signal.signal(signal.SIGPROF, on_alarm)
-    old_delay, old_interval = signal.setitimer(signal.ITIMER_PROF, seconds)
+    old_delay, old_interval = signal.setitimer(signal.ITIMER_PROF, seconds, seconds)  # again, if swallowed
     import time
 
     t0 = time.process_time()
     try:
         yield
     finally:
+        active[0] = False
         signal.setitimer(signal.ITIMER_PROF, 0)
         signal.signal(signal.SIGPROF, old_handler)
         if old_delay > 0:

@@ -220,6 +220,24 @@ def test_deadline_stops_a_run():
     assert "\n" not in msg and msg.startswith("spin on nothing: stopped after 0.2 s")
 
 
+def test_deadline_swallowed_once_fires_again():
+    """A raise that lands where it cannot propagate (a gc callback, a __del__) is lost; the timer
+    repeats, so the run is still stopped. Here the block itself swallows the first one."""
+    swallowed = 0
+    t0 = time.process_time()
+    with pytest.raises(DeadlineExceeded):
+        with run_deadline(0.1, "spin"):
+            while True:
+                try:
+                    while True:
+                        sum(range(1000))
+                except DeadlineExceeded:
+                    swallowed += 1
+                    if swallowed > 1:
+                        raise
+    assert swallowed == 2 and 0.19 < time.process_time() - t0 < 1.0
+
+
 def test_deadline_quiet_when_met_and_restores_handler():
     import signal
 
