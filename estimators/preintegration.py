@@ -26,7 +26,7 @@ Two kernels compute the rotation and levelling summaries (``kernel=``):
   once per chunk; J_r expanded to second order and ``dfdb`` by the midpoint rule over the chunks.
 
 Both match gtsam.PreintegratedAhrsMeasurements fed the same samples (ΔR and covariance to 1e-9); ΔR,
-M, the covariance and ``up`` agree with each other to rounding (tests/test_preintegration_compiled.py).
+M, the covariance and ``up`` agree with each other to rounding (tests/test_preintegration_kernels.py).
 The planar summaries are one vectorised cumulative sum, the same for both.
 """
 
