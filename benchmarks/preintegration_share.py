@@ -33,26 +33,22 @@ def main(argv=None) -> int:
     from northbench.estimators.registry import make
     from northbench.scenarios import ScenarioSpec, generate
 
-    numpy_path = preintegration.preintegrate  # the function the estimators imported (compiled kernel by default)
-    calls: list[tuple[float, float | None]] = []  # (numpy s, compiled s or None)
+    as_imported = preintegration.preintegrate  # the function the estimators imported (compiled kernel by default)
+    calls: list[tuple[float, float | None]] = []  # (numpy kernel s, compiled s); planar alone: (s, None)
 
     def timed(record, bin_s, **kw):
         t0 = time.perf_counter()
-        out = numpy_path(record, bin_s, **kw)
+        out = as_imported(record, bin_s, **kw)
         t_comp = time.perf_counter() - t0
         if not kw.get("rotation", True):
             calls.append((t_comp, None))  # planar summaries alone: one code for both kernels
             return out
         t0 = time.perf_counter()
-        numpy_path(record, bin_s, **kw, kernel="numpy")
+        as_imported(record, bin_s, **kw, kernel="numpy")
         calls.append((time.perf_counter() - t0, t_comp))
         return out
 
     patched = []
-    for name in list(sys.modules):
-        mod = sys.modules[name]
-        if name.startswith(pkg.__name__ + ".") and getattr(mod, "preintegrate", None) is numpy_path:
-            patched.append(mod)
     records = {}
     print(f"{'configuration':22s} {'run':>8s} {'numpy':>8s} {'compiled':>9s} {'saved':>7s}   calls")
     total_saved = 0.0
@@ -65,10 +61,10 @@ def main(argv=None) -> int:
         best = None
         for _ in range(a.repeat):
             est = make("lm", **params)
-            # modules the estimator imported lazily are patched once they exist
+            # every module that imported preintegrate, the lazily imported ones once they exist
             for name in list(sys.modules):
                 mod = sys.modules[name]
-                if name.startswith(pkg.__name__ + ".") and getattr(mod, "preintegrate", None) is numpy_path and mod not in patched:
+                if name.startswith(pkg.__name__ + ".") and getattr(mod, "preintegrate", None) is as_imported and mod not in patched:
                     patched.append(mod)
             for mod in patched:
                 mod.preintegrate = timed
@@ -77,7 +73,7 @@ def main(argv=None) -> int:
             est.align(rec, tr.latitude, tr.sensor.prior() if hasattr(tr.sensor, "prior") else tr.sensor, EVAL_TIMES)
             wall = time.perf_counter() - t0
             for mod in patched:
-                mod.preintegrate = numpy_path
+                mod.preintegrate = as_imported
             comp = sum(c for _, c in calls if c is not None)
             npy_all = sum(n for n, _ in calls)
             npy_repl = sum(n for n, c in calls if c is not None)
