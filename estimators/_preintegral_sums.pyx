@@ -5,13 +5,14 @@ Per bin k (samples nodes[k]+1 .. nodes[k+1]; ΔR_j the rotation from the bin sta
 θ_j = (ω_j − b̂)·dt_j with ω masked by the gyro axes, dt_j = t_j − t_{j−1}):
 
 - ``dR``  ΔR, the product of Exp(θ_j) over the bin (quaternions, Hamilton, scalar last);
-- ``Mt``  Σ_j (ΔR_{j−1} + ΔR_j)/2·dt_j (the trapezoid rule for ∫ΔR dτ);
-- ``JS``  Σ_j ΔR_{j−1}·J_l(θ_j)·dt_j = Σ_j ΔR_j·J_r(θ_j)·dt_j, exact (the bias Jacobian is −ΔRᵀ·JS);
+- ``JS``  Σ_j ΔR_{j−1}·J_l(θ_j)·dt_j = Σ_j ΔR_j·J_r(θ_j)·dt_j: the bias Jacobian is −ΔRᵀ·JS, and JS is
+  also ∫ΔR dτ over the bin, exactly, for ω constant over each sample (J_l(θ) = ∫_0^1 Exp(sθ) ds);
 - ``SQ``  Σ_j ΔR_j·diag(N²)·ΔR_jᵀ·dt_j (only when ``anisotropic``; else the caller's N²·Δt·I);
 - levelling (with ``levelling``): ``F`` = Σ_j f0_j·dt_j with f0_j = ΔR_j·(f_j − θ_j×f_j/2), the specific
   force rotated to the bin start at mid-sample; ``G`` = Σ_j [f0_j·dt_j]× ∫_0^{τ_j} ΔR ds (τ_j the
-  sample's midpoint); ``ss`` = Σ |d_j|² of the first differences d_j = (f_j + θ_j×f_j/2) −
-  (f_{j−1} − θ_{j−1}×f_{j−1}/2) of consecutive samples with dt > 0.
+  sample's midpoint: JS up to the sample, and its first half by (ΔR_{j−1} + ΔR_j)/2·dt_j/2); ``ss`` =
+  Σ |d_j|² of the first differences d_j = (f_j + θ_j×f_j/2) − (f_{j−1} − θ_{j−1}×f_{j−1}/2) of
+  consecutive samples with dt > 0.
 
 Units: rad/s, s, m/s²; frames: body (gyro and accelerometer axes), bin start. No Python object is
 touched inside the loop.
@@ -46,7 +47,6 @@ def bin_sums(
     bint anisotropic,
     bint levelling,
     double[:, :, ::1] dR,
-    double[:, :, ::1] Mt,
     double[:, :, ::1] JS,
     double[:, :, ::1] SQ,
     double[:, ::1] F,
@@ -55,10 +55,9 @@ def bin_sums(
 ):
     """Fill the per-bin sums above into the output arrays (K bins each)."""
     cdef Py_ssize_t K = nodes.shape[0] - 1
-    cdef Py_ssize_t k, s, a, b, l
+    cdef Py_ssize_t k, s, a, b
     cdef double px, py, pz, pw, qx, qy, qz, qw, nx, ny, nz, nw
     cdef double th[3]
-    cdef double w[3]
     cdef double f[3]
     cdef double hf[3]
     cdef double minus[3]
@@ -68,10 +67,8 @@ def bin_sums(
     cdef double Rp[9]
     cdef double Rn[9]
     cdef double Jl[9]
-    cdef double Mrun[9]
     cdef double P[9]
     cdef double Sk[9]
-    cdef double MtL[9]
     cdef double JSL[9]
     cdef double SQL[9]
     cdef double GL[9]
@@ -84,7 +81,6 @@ def bin_sums(
             px = 0.0; py = 0.0; pz = 0.0; pw = 1.0
             for a in range(9):
                 Rp[a] = 0.0
-                Mrun[a] = 0.0
                 JSL[a] = 0.0
                 SQL[a] = 0.0
                 GL[a] = 0.0
@@ -95,14 +91,19 @@ def bin_sums(
             for s in range(nodes[k] + 1, nodes[k + 1] + 1):
                 dt = time[s] - time[s - 1]
                 for a in range(3):
-                    w[a] = (gyro[s, a] - bias[a]) if gyro_axes[a] else 0.0
-                    th[a] = w[a] * dt
+                    th[a] = ((gyro[s, a] - bias[a]) * dt) if gyro_axes[a] else 0.0
                 x = th[0] * th[0] + th[1] * th[1] + th[2] * th[2]
-                # Exp: cos(φ/2) and sin(φ/2)/φ, series below 0.1 rad (exact to 1e-19 there)
-                if x < 0.01:
+                # Exp: c = cos(φ/2), sh = sin(φ/2)/φ; J_l(θ) = I + ca·[θ]× + cb·[θ]×² with
+                # ca = (1 − cos φ)/φ², cb = (φ − sin φ)/φ³; by their series below φ = 0.1 rad (exact to
+                # 1e-19 there), the first three terms below φ = 0.01 rad (the next is under 1/4 ulp)
+                if x < 1e-4:
+                    c = (x / 384.0 - 0.125) * x + 1.0
+                    sh = (x / 3840.0 - 1.0 / 48.0) * x + 0.5
+                    ca = (x / 720.0 - 1.0 / 24.0) * x + 0.5
+                    cb = (x / 5040.0 - 1.0 / 120.0) * x + 1.0 / 6.0
+                elif x < 0.01:
                     c = (((x / 10321920.0 - 1.0 / 46080.0) * x + 1.0 / 384.0) * x - 0.125) * x + 1.0
                     sh = (((x / 185794560.0 - 1.0 / 645120.0) * x + 1.0 / 3840.0) * x - 1.0 / 48.0) * x + 0.5
-                    # J_l(θ) = I + ca·[θ]× + cb·[θ]×², ca = (1 − cos φ)/φ², cb = (φ − sin φ)/φ³
                     ca = ((x / 40320.0 - 1.0 / 720.0) * x + 1.0 / 24.0) * (-x) + 0.5
                     cb = ((x / 362880.0 - 1.0 / 5040.0) * x + 1.0 / 120.0) * (-x) + 1.0 / 6.0
                 else:
@@ -117,20 +118,18 @@ def bin_sums(
                 nz = pw * qz + px * qy - py * qx + pz * qw
                 nw = pw * qw - px * qx - py * qy - pz * qz
                 _matrix(nx, ny, nz, nw, Rn)
-                # J_l(θ) = I + ca·[θ]× + cb·(θθᵀ − φ²·I)
-                Jl[0] = 1.0 + cb * (th[0] * th[0] - x)
-                Jl[4] = 1.0 + cb * (th[1] * th[1] - x)
-                Jl[8] = 1.0 + cb * (th[2] * th[2] - x)
+                # J_l(θ)·dt = dt·I + ca·dt·[θ]× + cb·dt·(θθᵀ − φ²·I)
+                ca = ca * dt
+                cb = cb * dt
+                Jl[0] = dt + cb * (th[0] * th[0] - x)
+                Jl[4] = dt + cb * (th[1] * th[1] - x)
+                Jl[8] = dt + cb * (th[2] * th[2] - x)
                 Jl[1] = -ca * th[2] + cb * th[0] * th[1]
                 Jl[3] = ca * th[2] + cb * th[0] * th[1]
                 Jl[2] = ca * th[1] + cb * th[0] * th[2]
                 Jl[6] = -ca * th[1] + cb * th[0] * th[2]
                 Jl[5] = -ca * th[0] + cb * th[1] * th[2]
                 Jl[7] = ca * th[0] + cb * th[1] * th[2]
-                for a in range(3):
-                    for b in range(3):
-                        acc = Rp[3 * a] * Jl[b] + Rp[3 * a + 1] * Jl[3 + b] + Rp[3 * a + 2] * Jl[6 + b]
-                        JSL[3 * a + b] += acc * dt
                 if anisotropic:
                     for a in range(3):
                         for b in range(a, 3):
@@ -151,8 +150,8 @@ def bin_sums(
                     for a in range(3):
                         f0[a] = (Rn[3 * a] * minus[0] + Rn[3 * a + 1] * minus[1] + Rn[3 * a + 2] * minus[2]) * dt
                         FL[a] += f0[a]
-                    for a in range(9):
-                        P[a] = Mrun[a] + 0.25 * (Rp[a] + Rn[a]) * dt
+                    for a in range(9):  # ∫ΔR to the sample's midpoint: JS before this sample's term
+                        P[a] = JSL[a] + 0.25 * (Rp[a] + Rn[a]) * dt
                     # [f0·dt]× (row-major)
                     Sk[0] = 0.0; Sk[1] = -f0[2]; Sk[2] = f0[1]
                     Sk[3] = f0[2]; Sk[4] = 0.0; Sk[5] = -f0[0]
@@ -168,14 +167,15 @@ def bin_sums(
                     prev_valid = valid
                     for a in range(3):
                         prev_minus[a] = minus[a]
+                for a in range(3):
+                    for b in range(3):
+                        JSL[3 * a + b] += Rp[3 * a] * Jl[b] + Rp[3 * a + 1] * Jl[3 + b] + Rp[3 * a + 2] * Jl[6 + b]
                 for a in range(9):
-                    Mrun[a] += 0.5 * (Rp[a] + Rn[a]) * dt
                     Rp[a] = Rn[a]
                 px = nx; py = ny; pz = nz; pw = nw
             _matrix(px, py, pz, pw, &dR[k, 0, 0])
             for a in range(3):
                 for b in range(3):
-                    Mt[k, a, b] = Mrun[3 * a + b]
                     JS[k, a, b] = JSL[3 * a + b]
                     SQ[k, a, b] = SQL[3 * a + b]
                     G[k, a, b] = GL[3 * a + b]

@@ -6,7 +6,9 @@ Per bin k (nodes at sample indices n_k; bin k holds samples n_k+1 .. n_{k+1}, se
 - ``J``    ∂ΔR/∂b as gtsam's delRdelBiasOmega: ΔR(b̂+δb) ≈ ΔR·Exp(J·δb), J = −ΔRᵀ Σ_s R_s Jr(θ_s) dt_s;
 - ``cov``  covariance of ΔR's tangent from the gyro noise density N: ΔRᵀ (Σ_s R_s diag(N²) R_sᵀ dt_s) ΔR;
 - ``M``    the exact Earth-rate matrix M = ∫ΔR(τ)ᵀ dτ: the Earth rate sensed over the bin is M·R_iᵀ·ω_ie^n
-           (zeroth order, the paper's eq. 14 and gtsam's AHRSFactor: Δt·R_iᵀ·ω_ie^n);
+           (zeroth order, the paper's eq. 14 and gtsam's AHRSFactor: Δt·R_iᵀ·ω_ie^n). With ω constant
+           over each sample, ∫ΔR dτ = Σ_s R_{s−1} J_l(θ_s) dt_s = Σ_s R_s Jr(θ_s) dt_s: the sum in J, so
+           M = −(ΔR·J)ᵀ;
 - ``up``   the accelerometer "up" direction in the bin-start body frame (specific force rotated to the
            bin start by the partial ΔR(τ), averaged, normalised), its sensitivity ``dfdb`` to the gyro
            bias (the partial rotations depend on it: ≈ b·Δt/2, which matters on long bins), and its 1σ
@@ -19,14 +21,16 @@ Two kernels compute the rotation and levelling summaries (``kernel=``):
 
 - ``"compiled"`` (the default, what every estimator uses): one loop over the samples of every bin in
   compiled code (``estimators._preintegral_sums``, Cython), with each sample's exact J_r in the bias
-  Jacobian and ∫ΔR taken per sample in ``dfdb``;
+  Jacobian and M, and ∫ΔR taken per sample in ``dfdb``;
 - ``"numpy"`` (vectorised, no Python loop per sample; the tests' reference): exact prefix products of
   per-sample quaternions in chunks of ≈ √m samples (a loop over the position in the chunk, vectorised
   over all chunks), then over the chunks of a bin, sums taken in each chunk's start frame and rotated
-  once per chunk; J_r expanded to second order and ``dfdb`` by the midpoint rule over the chunks.
+  once per chunk; J_r expanded to second order (in J and M) and ``dfdb`` by the midpoint rule over the
+  chunks.
 
 Both match gtsam.PreintegratedAhrsMeasurements fed the same samples (ΔR and covariance to 1e-9); ΔR,
-M, the covariance and ``up`` agree with each other to rounding (tests/test_preintegration_kernels.py).
+the covariance and ``up`` agree with each other to rounding, J and M to the numpy path's O(θ³) per
+sample (tests/test_preintegration_kernels.py).
 The planar summaries are one vectorised cumulative sum, the same for both.
 """
 
@@ -163,8 +167,6 @@ def _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_densi
     # G = (1/Δt) ∫ [f0(τ)]× (∫_0^τ ΔR ds) dτ, by the midpoint rule over the chunks
     Mpart = np.cumsum(Mc, axis=1) - 0.5 * Mc
     G = (skew(Fc) @ Mpart).sum(axis=1) / Dt[:, None, None]
-    g_mag = np.linalg.norm(mean_f, axis=1)
-    up = mean_f / np.where(g_mag > 0, g_mag, 1.0)[:, None]
     # per-axis σ of one sample from first differences of f0 (insensitive to the turn of gravity in the
     # bin-start frame with the Earth and the platform, which is no noise): ΔR_{j−1}ᵀ(f0_j − f0_{j−1}) ≈
     # (f_j + θ_j×f_j/2) − (f_{j−1} − θ_{j−1}×f_{j−1}/2), rotation-invariant
@@ -175,10 +177,19 @@ def _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_densi
     if nc > 1:
         d_bd = (plus[:, 0, :, 1:] - minus[:, c - 1, :, :-1]) * (validL[0, :, 1:] & validL[c - 1, :, :-1])
         ss = ss + np.einsum("akn,akn->k", d_bd, d_bd)
+    up, up_sigma, g_mag = _up(mean_f, ss, counts, Dt, accel_noise_density, a_axes)
+    return up, G, up_sigma, g_mag
+
+
+def _up(mean_f, ss, counts, Dt, accel_noise_density, a_axes):
+    """(up, up_sigma, |f̄|) of each bin from its mean specific force (K, 3) in m/s² and the sum of squared
+    first differences ``ss`` of its samples: the per-axis σ of one sample is √(ss / (2·3·(m − 1))), and
+    up_sigma (rad) the larger of VRW/(|f̄|·√Δt) and that σ/(|f̄|·√m)."""
+    g_mag = np.linalg.norm(mean_f, axis=1)
+    unit = np.where(g_mag > 0, g_mag, 1.0)
     scatter = np.sqrt(ss / np.maximum(2 * 3 * (counts - 1), 1))
     vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
-    sigma_f = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts))
-    return up, G, sigma_f / np.where(g_mag > 0, g_mag, 1.0), g_mag
+    return mean_f / unit[:, None], np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts)) / unit, g_mag
 
 
 def _chunks(counts: np.ndarray) -> tuple[int, int]:
@@ -225,9 +236,10 @@ def _rotation_numpy(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_d
     VL = _monomials(L)  # (10, c, K, nc)
     Mloc = np.einsum("ilv,vkn->knil", ROT, _wsum(VL, om)) + 0.5 * dtL[0][..., None, None] * eye
     Mc = RC @ Mloc  # (K, nc, 3, 3) per chunk, bin-start frame
-    Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt = Mᵀ
-    # bias Jacobian −ΔRᵀ Σ_j ΔR_j Jr(θ_j) dt_j, ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the
-    # small second-order term is rotated by the chunk's middle rotation
+    Mt = Mc.sum(axis=1)  # Σ ΔR_mid dt
+    # JS = Σ_j ΔR_j Jr(θ_j) dt_j = ∫ΔR dτ = Mᵀ (ω constant over each sample; the bias Jacobian is −ΔRᵀ JS),
+    # ΔR_j Jr(θ_j) = ΔR_mid,j − ΔR_{j−1}[θ_j]×²/12 + O(θ³); the small second-order term is rotated by the
+    # chunk's middle rotation
     thd = th * dtL
     W = np.empty((K, nc, 3, 3))
     for a in range(3):
@@ -236,8 +248,7 @@ def _rotation_numpy(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_d
     x2 = W[..., 0, 0] + W[..., 1, 1] + W[..., 2, 2]
     W -= x2[..., None, None] * eye
     RCm = _matrices(quat_mul_components(Cs, L[:, (c - 1) // 2]))
-    corr = (RCm @ W).sum(axis=1) / 12.0
-    J = -np.swapaxes(dR, 1, 2) @ (Mt - corr)
+    JS = Mt - (RCm @ W).sum(axis=1) / 12.0
 
     # covariance: ΔRᵀ (Σ_j ΔR_j diag(N²) ΔR_jᵀ dt_j) ΔR
     if np.all(N2 == N2[0]):
@@ -251,38 +262,32 @@ def _rotation_numpy(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_d
     up = dfdb = up_sigma = g_mag = None
     if levelling:
         up, dfdb, up_sigma, g_mag = _levelling(record, th, L, RC, Mc, dtL, validL, counts, Dt, accel_noise_density, K, m, c, nc)
-    return dR, J, cov, np.swapaxes(Mt, 1, 2), up, dfdb, up_sigma, g_mag
+    return dR, -np.swapaxes(dR, 1, 2) @ JS, cov, np.swapaxes(JS, 1, 2), up, dfdb, up_sigma, g_mag
 
 
 def _rotation_compiled(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_noise_density, levelling):
     """(ΔR, J, cov, M, up, dfdb, up_sigma, |f̄|) by one compiled pass over the samples
-    (``_preintegral_sums.bin_sums``: per bin ΔR, Mᵀ = ∫ΔR, Σ ΔR_j Jr(θ_j) dt_j, Σ ΔR_j diag(N²) ΔR_jᵀ dt_j,
+    (``_preintegral_sums.bin_sums``: per bin ΔR, Σ ΔR_j Jr(θ_j) dt_j = ∫ΔR = Mᵀ, Σ ΔR_j diag(N²) ΔR_jᵀ dt_j,
     ∫f0, ∫[f0]×(∫ΔR) and the first-difference scatter of f0)."""
     K = nodes.size - 1
     a_axes = np.asarray(record.accel_axes, dtype=bool)
     anisotropic = not np.all(N2 == N2[0])
-    dR, Mt, JS, SQ, G = (np.zeros((K, 3, 3)) for _ in range(5))
+    dR, JS, SQ, G = (np.zeros((K, 3, 3)) for _ in range(4))
     F = np.zeros((K, 3))
     ss = np.zeros(K)
     accel = np.ascontiguousarray(record.accel, dtype=float) if levelling else np.zeros((1, 3))
     bin_sums(
         np.ascontiguousarray(record.gyro, dtype=float), np.ascontiguousarray(t, dtype=float),
         nodes.astype(np.int64), axes.view(np.uint8), np.where(axes, b_hat, 0.0), N2,
-        accel, a_axes.view(np.uint8), anisotropic, levelling, dR, Mt, JS, SQ, F, G, ss,
+        accel, a_axes.view(np.uint8), anisotropic, levelling, dR, JS, SQ, F, G, ss,
     )
     dRT = np.swapaxes(dR, 1, 2)
     S_Q = SQ if anisotropic else N2[0] * Dt[:, None, None] * np.eye(3)
     up = dfdb = up_sigma = g_mag = None
     if levelling:
-        mean_f = F / Dt[:, None]
-        g_mag = np.linalg.norm(mean_f, axis=1)
-        unit = np.where(g_mag > 0, g_mag, 1.0)
-        up = mean_f / unit[:, None]
+        up, up_sigma, g_mag = _up(F / Dt[:, None], ss, counts, Dt, accel_noise_density, a_axes)
         dfdb = G / Dt[:, None, None]
-        scatter = np.sqrt(ss / np.maximum(2 * 3 * (counts - 1), 1))
-        vrw2 = np.mean(np.asarray(accel_noise_density, dtype=float)[a_axes] ** 2) if a_axes.any() else 0.0
-        up_sigma = np.sqrt(np.maximum(vrw2 / Dt, scatter**2 / counts)) / unit
-    return dR, -dRT @ JS, dRT @ S_Q @ dR, np.swapaxes(Mt, 1, 2), up, dfdb, up_sigma, g_mag
+    return dR, -dRT @ JS, dRT @ S_Q @ dR, np.swapaxes(JS, 1, 2), up, dfdb, up_sigma, g_mag
 
 
 def _planar(record, t, nodes, counts, b_hat, axes, yaw_rate_offset, Dt):

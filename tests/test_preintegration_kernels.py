@@ -1,9 +1,10 @@
 """The two preintegration kernels: the compiled pass (the default) against the numpy path, gtsam and
 finite differences.
 
-What each comparison can hold it to: ΔR, M, the covariance and the levelling direction are the same
-sums in another order (rounding: 1e-12); the bias Jacobian is exact per sample here and second-order in
-the numpy path (their gap is O(θ³) per sample, 1e-9 of J); the levelling sensitivity dfdb is a
+What each comparison can hold it to: ΔR, the covariance and the levelling direction are the same
+sums in another order (rounding: 1e-12); the bias Jacobian and M (one sum, ∫ΔR) are exact per sample
+here and second-order in the numpy path (their gap is O(θ³) per sample, 1e-9 of J), so a quadrature of
+∫ΔR decides for M; the levelling sensitivity dfdb is a
 quadrature per sample here and per chunk of ≈ √m samples there, so the finite difference of the mean
 specific force decides between them.
 """
@@ -50,10 +51,10 @@ def test_the_same_sums_as_the_numpy_path(tilted_random_yaw, bin_s, noise):
     for name in ("node_time", "node_index", "dt", "t_mid"):
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
     # the same products and sums, associated differently: rounding of ≤ 6,000 terms
-    for name in ("dR", "M", "cov", "up", "up_sigma", "specific_force"):
+    for name in ("dR", "cov", "up", "up_sigma", "specific_force"):
         assert _rel(getattr(b, name), getattr(a, name)) <= 1e-12, name
-    # J: exact J_r here, its second-order expansion there (gap O(θ³) per sample)
-    assert _rel(b.J, a.J) <= 1e-8
+    # J and M: exact J_r here, its second-order expansion there (gap O(θ³) per sample)
+    assert _rel(b.J, a.J) <= 1e-8 and _rel(b.M, a.M) <= 1e-8
     assert b.gyro_axes == a.gyro_axes and np.array_equal(b.bias_hat, a.bias_hat)
 
 
@@ -80,6 +81,37 @@ def test_matches_gtsam_pim(tilted_random_yaw, bin_s):
         e_g = gtsam.AHRSFactor(0, 1, 2, pims[k]).unwhitenedError(values)
         e_o = gtsam.AHRSFactor(0, 1, 2, ours).unwhitenedError(values)
         np.testing.assert_allclose(e_o, e_g, atol=1e-12)
+
+
+def _assert_exact_earth_rate_matrix(rec, bins, ks=(0, 1, -1)):
+    """M = ∫ΔR(τ)ᵀ dτ of bins ks against Gauss–Legendre quadrature (5 nodes, exact to ~θ¹⁰) of
+    ΔR_{j−1}·Exp(s·θ_j) over each sample, ω constant over the sample; the trapezoid rule over the samples,
+    which M used to be, is ~θ²/12 off and must fail the same bound."""
+    x, w = np.polynomial.legendre.leggauss(5)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    axes = np.asarray(rec.gyro_axes)
+    for k in ks:
+        k = k % bins.K
+        i0, i1 = int(bins.node_index[k]), int(bins.node_index[k + 1])
+        dt = np.diff(rec.time[i0 : i1 + 1])
+        th = np.where(axes, rec.gyro[i0 + 1 : i1 + 1] - bins.bias_hat, 0.0) * dt[:, None]
+        steps = Rotation.from_rotvec(th).as_matrix()
+        prev = np.empty_like(steps)
+        R = np.eye(3)
+        for j in range(steps.shape[0]):
+            prev[j] = R
+            R = R @ steps[j]
+        inner = sum(wg * Rotation.from_rotvec(xg * th).as_matrix() for xg, wg in zip(x, w))
+        ref = np.einsum("jab,jbc,j->ac", prev, inner, dt)
+        trapezoid = np.einsum("jab,j->ab", prev + prev @ steps, 0.5 * dt)
+        assert _rel(bins.M[k].T, ref) <= 1e-12, k
+        assert _rel(trapezoid, ref) > 1e-10, k
+
+
+def test_the_earth_rate_matrix_is_the_exact_integral(tilted_random_yaw):
+    rec, _ = tilted_random_yaw
+    _assert_exact_earth_rate_matrix(rec, preintegrate_compiled(rec, 1.0, bias_hat=BIAS_HAT, levelling=False))
+    _assert_exact_earth_rate_matrix(rec, preintegrate_compiled(rec, 10.0, bias_hat=BIAS_HAT, levelling=False))
 
 
 def test_bias_jacobian_by_finite_difference(tilted_random_yaw):
@@ -126,7 +158,7 @@ def test_missing_axes_and_an_uneven_clock(tilted_random_yaw):
     a, b = preintegrate_numpy(odd, 1.0, **kw), preintegrate_compiled(odd, 1.0, **kw)
     for name in ("dR", "M", "cov", "up", "up_sigma", "specific_force", "J"):
         assert np.isfinite(getattr(b, name)).all(), name
-        assert _rel(getattr(b, name), getattr(a, name)) <= (1e-8 if name == "J" else 1e-12), name
+        assert _rel(getattr(b, name), getattr(a, name)) <= (1e-8 if name in ("J", "M") else 1e-12), name
 
 
 def test_the_estimators_use_the_compiled_pass(tilted_random_yaw):
@@ -161,8 +193,9 @@ def test_fast_rotation_takes_the_closed_form_and_stays_exact(tilted_random_yaw):
     assert float(np.max(np.linalg.norm(fast.gyro, axis=1)) * np.max(np.diff(fast.time))) > 0.1
     kw = dict(gyro_noise_density=NOISE, bias_hat=BIAS_HAT, levelling=False)
     a, b = preintegrate_numpy(fast, 1.0, **kw), preintegrate_compiled(fast, 1.0, **kw)
-    for name in ("dR", "M", "cov"):
+    for name in ("dR", "cov"):
         assert _rel(getattr(b, name), getattr(a, name)) <= 1e-12, name
+    _assert_exact_earth_rate_matrix(fast, b)
     p = _params()
     pims = gtsam_bins(fast, b.node_index, p, BIAS_HAT)
     assert max(rot_angle(pim.deltaRij().matrix(), b.dR[k]) for k, pim in enumerate(pims)) <= 1e-9
