@@ -42,17 +42,17 @@ def _sqrt_hessian_diagonal(linear: gtsam.GaussianFactorGraph, keys: list[int], d
 
 
 def _diagonal_blocks(scale: np.ndarray, dims: np.ndarray, starts: np.ndarray) -> list[np.ndarray]:
-    """diag(scale) cut into one square block per key (sizes ``dims``)."""
-    return [np.diag(scale[starts[i] : starts[i + 1]]) for i in range(len(dims))]
-
-
-def _equal_diagonal_blocks(scale: np.ndarray, dim: int) -> list[np.ndarray]:
-    """diag(scale) cut into square blocks all of size ``dim``, built as one (n, dim, dim) array."""
-    n = scale.size // dim
-    blocks = np.zeros((n, dim, dim))
-    i = np.arange(dim)
-    blocks[:, i, i] = scale.reshape(n, dim)
-    return list(blocks)
+    """diag(scale) cut into one square block per key (sizes ``dims``), the blocks of each size built as
+    one (n, d, d) array."""
+    blocks: list = [None] * len(dims)
+    for d in set(dims.tolist()):
+        at = np.flatnonzero(dims == d)
+        i = np.arange(d)
+        same = np.zeros((at.size, d, d))
+        same[:, i, i] = scale[starts[at][:, None] + i]
+        for j, block in zip(at.tolist(), same):
+            blocks[j] = block
+    return blocks
 
 
 def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams, prepare=None) -> tuple[gtsam.Values, int]:
@@ -70,7 +70,6 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
     dims = np.array([zero.at(k).size for k in keys])
     starts = np.concatenate([[0], np.cumsum(dims)])
     zeros = {d: np.zeros(d) for d in set(dims.tolist())}
-    same = len(set(dims.tolist())) == 1  # one block size: the damping blocks are built as one array
 
     x = values
     prepare(x)
@@ -82,7 +81,7 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
         prepare(x)
         linear = graph.linearize(x)
         scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
-        blocks = _diagonal_blocks(scale, dims, starts) if not same else _equal_diagonal_blocks(scale, int(dims[0]))
+        blocks = _diagonal_blocks(scale, dims, starts)
         previous = error
         while True:  # tryLambda until a step is taken or the search stops
             damped = gtsam.GaussianFactorGraph()

@@ -282,12 +282,13 @@ def _rotation_compiled(record, t, nodes, counts, Dt, N2, b_hat, axes, accel_nois
         accel, a_axes.view(np.uint8), anisotropic, levelling, dR, JS, SQ, F, G, ss,
     )
     dRT = np.swapaxes(dR, 1, 2)
-    S_Q = SQ if anisotropic else N2[0] * Dt[:, None, None] * np.eye(3)
+    # isotropic noise: ΔRᵀ·(N²·Δt·I)·ΔR is N²·Δt·I itself
+    cov = dRT @ SQ @ dR if anisotropic else N2[0] * Dt[:, None, None] * np.eye(3)
     up = dfdb = up_sigma = g_mag = None
     if levelling:
         up, up_sigma, g_mag = _up(F / Dt[:, None], ss, counts, Dt, accel_noise_density, a_axes)
         dfdb = G / Dt[:, None, None]
-    return dR, -dRT @ JS, dRT @ S_Q @ dR, np.swapaxes(JS, 1, 2), up, dfdb, up_sigma, g_mag
+    return dR, -dRT @ JS, cov, np.swapaxes(JS, 1, 2), up, dfdb, up_sigma, g_mag
 
 
 def _planar(record, t, nodes, counts, b_hat, axes, yaw_rate_offset, Dt):

@@ -39,7 +39,7 @@ class UnknownEstimator(KeyError):
 
 def references() -> dict[str, str]:
     """name → 'module:Class' for every known estimator (nothing imported)."""
-    refs = _builtins(tuple(sys.path))
+    refs = dict(_builtins(tuple(sys.path)))  # a copy: the cached dict stays the built-ins alone
     for name, value in _entry_points(tuple(sys.path)):
         refs.setdefault(name, value)
     return dict(sorted(refs.items()))

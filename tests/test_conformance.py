@@ -1,5 +1,7 @@
 """The conformance kit: every built-in passes it, and plug-ins that misbehave are rejected by it."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -180,11 +182,13 @@ def test_registry_reserves_builtin_names_and_reads_plugins_from_entry_points(mon
     # another class is ignored (the built-in loads) and reported, so reports never judge an impostor
     fake = (("isam2", "tests.test_conformance:RenamedSmoother"), ("my-smoother", "tests.test_conformance:RenamedSmoother"))
     monkeypatch.setattr(registry, "_entry_points", lambda path: fake)
-    # a fresh built-in table for this test: references() adds the entry points into the table it is given
-    monkeypatch.setattr(registry, "_builtins", lambda path: dict(registry.BUILTINS))
     assert registry.load("isam2").__name__ == "ISAM2Smoother"
     assert registry.load("my-smoother") is RenamedSmoother
     assert registry.references()["isam2"] == registry.BUILTINS["isam2"]
     assert registry.conflicts() == {"isam2": "tests.test_conformance:RenamedSmoother"}
+    # the plug-in is not written into the cached built-in table: once its entry point is gone, so is it
+    assert "my-smoother" not in registry._builtins(tuple(sys.path))
+    monkeypatch.setattr(registry, "_entry_points", lambda path: ())
+    assert "my-smoother" not in registry.references()
     with pytest.raises(registry.UnknownEstimator, match="unknown estimator 'nope'"):
         registry.load("nope")
