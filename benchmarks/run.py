@@ -119,6 +119,16 @@ def bench_estimators(rows, quick):
         rows.append(("isam2 against lm, same record", "", "", f"initial heading differs by {d:.3f} sigma", "<= 0.1 sigma"))
 
 
+def bench_plan(rows, quick):
+    from northbench.compare import plan as pl
+    from northbench.scenarios import sensor_model
+
+    s = sensor_model("tactical")
+    pl.plan(s, 40.0, ("static",), duration_s=60.0)  # imports and caches warm
+    t = best_of(lambda: pl.plan(s, 40.0, pl.DEFAULT_MOTIONS, duration_s=600.0), 1 if quick else 3)
+    rows.append((f"northbench plan: the bound against time for the {len(pl.DEFAULT_MOTIONS)} default motions over 10 min", f"{t:.2f} s", "", "", "<= 2 s"))
+
+
 def main(argv=None):
     from northbench.compare import allocator
 
@@ -127,7 +137,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", nargs="*")
     a = ap.parse_args(argv)
-    benches = {"preintegration": bench_preintegration, "generation": bench_generation, "estimators": bench_estimators}
+    benches = {"preintegration": bench_preintegration, "generation": bench_generation, "estimators": bench_estimators, "plan": bench_plan}
     rows = []
     for name, fn in benches.items():
         if a.only and name not in a.only:

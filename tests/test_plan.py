@@ -1,11 +1,10 @@
-"""northbench plan: the bound's heading σ against alignment time per motion — speed, the JSON interface,
-bad input, and (slow) agreement with the lm Monte Carlo RMS; the noise → align --noise round trip (slow)."""
+"""northbench plan: the bound's heading σ against alignment time per motion — the JSON interface, bad
+input, and (slow) agreement with the lm Monte Carlo RMS; the noise → align --noise round trip (slow)."""
 
 import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -24,13 +23,10 @@ def nb(*args):
     return subprocess.run([sys.executable, "-m", "northbench", *args], capture_output=True, text=True, env=env, timeout=300)
 
 
-def test_six_motions_over_ten_minutes_within_two_seconds():
-    s = sensor_model("tactical")
-    pl.plan(s, 40.0, ("static",), duration_s=60.0)  # imports and caches warm
-    t0 = time.process_time()  # the process's own CPU time: the machine's other load does not count
-    plans = pl.plan(s, 40.0, pl.DEFAULT_MOTIONS, duration_s=600.0)
-    assert time.process_time() - t0 <= 2.0
-    assert len(plans) == 6
+def test_six_motions_over_ten_minutes():
+    # its time (target ≤ 2 s) is a benchmark: python benchmarks/run.py --only plan
+    plans = pl.plan(sensor_model("tactical"), 40.0, pl.DEFAULT_MOTIONS, duration_s=600.0)
+    assert [p.name for p in plans] == list(pl.DEFAULT_MOTIONS)
     for p in plans:
         fin = np.isfinite(p.sigma_deg)
         assert np.all(np.diff(p.sigma_deg[fin]) <= 1e-9)  # more data never loosens the bound
