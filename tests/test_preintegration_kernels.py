@@ -25,6 +25,7 @@ from northbench.estimators.preintegration import preintegrate
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.record import ImuRecord
 
+from .scenario_refs import prefix_product
 from .test_preintegration import BIAS_HAT, NOISE, _params, gtsam_bins, rot_angle
 
 VRW = np.array([1e-3, 2e-3, 1.5e-3])  # m/s/√s
@@ -95,12 +96,9 @@ def _assert_exact_earth_rate_matrix(rec, bins, ks=(0, 1, -1)):
         i0, i1 = int(bins.node_index[k]), int(bins.node_index[k + 1])
         dt = np.diff(rec.time[i0 : i1 + 1])
         th = np.where(axes, rec.gyro[i0 + 1 : i1 + 1] - bins.bias_hat, 0.0) * dt[:, None]
-        steps = Rotation.from_rotvec(th).as_matrix()
-        prev = np.empty_like(steps)
-        R = np.eye(3)
-        for j in range(steps.shape[0]):
-            prev[j] = R
-            R = R @ steps[j]
+        rots = Rotation.from_rotvec(th)
+        steps = rots.as_matrix()
+        prev = np.concatenate([np.eye(3)[None], prefix_product(rots).as_matrix()[:-1]])  # ΔR_{j−1}
         inner = sum(wg * Rotation.from_rotvec(xg * th).as_matrix() for xg, wg in zip(x, w))
         ref = np.einsum("jab,jbc,j->ac", prev, inner, dt)
         trapezoid = np.einsum("jab,j->ab", prev + prev @ steps, 0.5 * dt)
