@@ -390,8 +390,7 @@ class SpatialFactors:
         A = b.dR[:n] @ so3_exp(np.einsum("kij,mj->mki", b.J[:n], biases - b.bias_hat))  # (m, n, 3, 3)
         if self.compensation == "exact":
             return C0s[:, None] @ prefix_products(A)
-        P = np.swapaxes(earth_turn(self.omega, b.node_time[: n + 1] - self.t0), 1, 2)
-        return zeroth_chains(C0s, so3_log(A), P, b.dt[:n], self.omega)
+        return zeroth_chains(C0s, so3_log(A), b.dt[:n], self.omega)
 
     def initial_values(self, C0: np.ndarray, bias: np.ndarray, k_end: int, accel_bias=None) -> gtsam.Values:
         """Values for nodes 0..k_end on the gyro chain from C0 (C_nb at node 0) with gyro bias ``bias``

@@ -99,13 +99,15 @@ def test_the_wheel_installs_into_a_fresh_venv_and_the_main_job_runs_from_an_empt
     assert "northbench/specs/summary.toml" in names and "northbench/compare/cli.py" in names
     assert not any(n.split("/")[0] in ("scenarios", "estimators", "compare") for n in names)  # nothing generic at the top
     assert not any("/runs/" in n or n.endswith(".png") for n in names)  # specs, not rendered reports
-    # the compiled kernel, and its source beside it (its code fingerprint is taken from the source)
-    assert "northbench/estimators/_preintegral_sums.pyx" in names
-    assert any(n.startswith("northbench/estimators/_preintegral_sums.") and n.endswith(".so") for n in names)
+    # the compiled kernels, and their sources beside them (their code fingerprint is taken from the source)
+    for kernel in ("_preintegral_sums", "_chain_recursions"):
+        assert f"northbench/estimators/{kernel}.pyx" in names
+        assert any(n.startswith(f"northbench/estimators/{kernel}.") and n.endswith(".so") for n in names)
     with tarfile.open(sdist) as t:
         members = t.getnames()
     assert any(m.endswith("/reports/summary.toml") for m in members) and any(m.endswith("/LICENSE") for m in members)
     assert any(m.endswith("/estimators/_preintegral_sums.pyx") for m in members) and any(m.endswith("/setup.py") for m in members)
+    assert any(m.endswith("/estimators/_chain_recursions.pyx") for m in members)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     pip = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True, timeout=1800)
