@@ -21,10 +21,13 @@ The heading is found globally by profiling: on a grid of headings the other 8 pa
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dgeqrf
+
 from northbench.scenarios.geometry import right_jacobian, right_jacobian_inv, skew, so3_exp, so3_log
 from northbench.scenarios.measurement import zeroth_order_earth_rotation
 
-from .chain import prefix_products
+from .chain import linear_chains, prefix_products
 from .spatial_graph import SpatialFactors
 
 __all__ = ["RigidProblem", "prefix_products"]
@@ -83,7 +86,8 @@ class RigidProblem:
         The chain R_{k+1} = R_k·Exp(φ_k), φ_k = θ_k − a_k, θ_k = Log(ΔR_k·Exp(w_k)), w_k = J_k·δb,
         a_k = Δt_k·R_kᵀ·ω_ie^n, linearised: δ_{k+1} = T_k·δ_k + G_k·δb with
         T_k = Exp(φ_k)ᵀ − Jr(φ_k)·[a_k]× and G_k = Jr(φ_k)·Jr⁻¹(θ_k)·Jr(w_k)·J_k, δ_0 = R_0ᵀ·δ. So
-        ∂δ_k/∂δ = Π_k·R_0ᵀ, ∂δ_k/∂δb = Π_k·Σ_{i<k} Π_{i+1}⁻¹·G_i, Π_k = T_{k−1}···T_0.
+        ∂δ_k/∂δ = Π_k·R_0ᵀ, ∂δ_k/∂δb = Π_k·Σ_{i<k} Π_{i+1}⁻¹·G_i, Π_k = T_{k−1}···T_0, run as the
+        recursion itself (``chain.linear_chains``).
         """
         n = self.n
         w = np.einsum("kij,mj->mki", self.J, np.asarray(biases) - self.b_hat)
@@ -93,13 +97,7 @@ class RigidProblem:
         Jr_phi = right_jacobian(phi)
         T = np.swapaxes(so3_exp(phi), -1, -2) - Jr_phi @ skew(a)
         G = Jr_phi @ right_jacobian_inv(theta) @ right_jacobian(w) @ self.J
-        Pi = np.swapaxes(prefix_products(np.swapaxes(T[:, : n - 1], -1, -2)), -1, -2)  # Π_0..Π_{n−1}
-        D = Pi @ np.swapaxes(Rk[:, :1], -1, -2)
-        Eb = np.zeros_like(D)
-        if n > 1:
-            S = np.cumsum(np.linalg.inv(Pi[:, 1:]) @ G[:, : n - 1], axis=1)
-            Eb[:, 1:] = Pi[:, 1:] @ S
-        return D, Eb
+        return linear_chains(T[:, : n - 1], G[:, : n - 1], np.swapaxes(Rk[:, 0], -1, -2))
 
     def _levelling(self, Rk, biases, accel_biases):
         """Whitened residuals (m, 2n + 6) for m chains of node attitudes Rk (m, n, 3, 3), gyro biases
@@ -203,7 +201,7 @@ class RigidProblem:
 
 def _gauss_newton_steps(H: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Least-squares steps x minimising |H·x + r| for stacked problems H (m, N, p), r (m, N), by QR on
-    column-scaled H; the minimum-norm SVD least squares where a scaled H is rank-deficient or has fewer
+    column-scaled H (one LAPACK factorisation of [H | r] per problem); the minimum-norm SVD least squares where a scaled H is rank-deficient or has fewer
     rows than columns (one coarse bin: 2 levelling rows and 6 prior rows for 9 unknowns)."""
     m, N, p = H.shape
     scale = np.linalg.norm(H, axis=1)
@@ -212,12 +210,15 @@ def _gauss_newton_steps(H: np.ndarray, r: np.ndarray) -> np.ndarray:
     x = np.empty((m, p))
     full = np.zeros(m, dtype=bool)
     if N >= p:
-        Q, U = np.linalg.qr(Hs)
+        # R of [Hs | r] (Householder, LAPACK's dgeqrf: Q is never formed) = [[U, Qᵀr], [0, ·]]; numpy's
+        # qr forms the tall Q and is several times slower on these few-column problems
+        aug = np.concatenate([Hs, r[:, :, None]], axis=2)
+        UR = np.stack([np.triu(dgeqrf(a)[0][:p]) for a in aug])  # (m, p, p + 1)
+        U, z = UR[:, :, :p], UR[:, :, p]
         d = np.abs(np.diagonal(U, axis1=1, axis2=2))
         full = np.all(d > 1e-12 * np.maximum(d.max(axis=1, keepdims=True), 1e-300), axis=1)
-        if np.any(full):
-            rhs = -np.einsum("mnp,mn->mp", Q[full], r[full])
-            x[full] = np.linalg.solve(U[full], rhs[:, :, None])[:, :, 0]
+        for i in np.flatnonzero(full):
+            x[i] = solve_triangular(U[i], -z[i], check_finite=False)
     for i in np.flatnonzero(~full):
         x[i] = np.linalg.lstsq(Hs[i], -r[i], rcond=None)[0]
     return x / scale
