@@ -3,7 +3,8 @@
     python benchmarks/paper_runs.py [--against DIR [--against-python PY]] [--repeat 3] [--skip-fine-spatial]
 
 One 10-min, 100-Hz random-yaw record (the paper's scenario, σ = 3°/h) per model; each configuration of
-reports/paper.toml aligned at its five evaluation times, best of ``--repeat``. With ``--against DIR``
+reports/paper.toml aligned at its five evaluation times, best of ``--repeat``, in a process set up as a
+campaign worker is (one BLAS thread, the allocator thresholds of compare/allocator.py). With ``--against DIR``
 (another checkout, e.g. a worktree of an earlier commit) each configuration is timed in that tree too,
 alternately in fresh interpreters, and the ratio printed. The last line multiplies by the runs of
 reports/paper.toml (500 runs per point on every curve) for the estimator CPU time of a render from an
@@ -45,6 +46,11 @@ INNER = r"""
 import json, sys, time
 axes, params, repeat, namespaced = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
 record, seed, eval_times = json.loads(sys.argv[5]), int(sys.argv[6]), json.loads(sys.argv[7])
+try:  # as a campaign worker does (compare/allocator.py), where the tree has it
+    from northbench.compare import allocator
+    allocator.tune()
+except ImportError:
+    pass
 if namespaced:
     from northbench.scenarios import ScenarioSpec, generate
     from northbench.estimators.registry import make
@@ -64,7 +70,9 @@ print(best)
 
 
 def _time(tree: Path, axes: str, params: dict, repeat: int, python: str = sys.executable) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    from northbench.compare.executors import THREAD_ENV
+
+    env = {**os.environ, **THREAD_ENV, "PYTHONPATH": str(tree)}  # a campaign worker's one BLAS thread
     namespaced = "1" if (tree / "northbench" / "__init__.py").is_file() else "0"
     r = subprocess.run([python, "-c", INNER, axes, json.dumps(params), str(repeat), namespaced, json.dumps(RECORD), str(SEED), json.dumps(EVAL_TIMES)], cwd=tree, env=env, capture_output=True, text=True, check=True)
     return float(r.stdout.strip().splitlines()[-1])
