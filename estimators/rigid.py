@@ -21,8 +21,6 @@ The heading is found globally by profiling: on a grid of headings the other 8 pa
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import dgeqrf
 
 from northbench.scenarios.geometry import right_jacobian, right_jacobian_inv, skew, so3_exp, so3_log
 from northbench.scenarios.measurement import zeroth_order_earth_rotation
@@ -148,7 +146,8 @@ class RigidProblem:
 
     def solve(self, R0, bias=None, accel_bias=None, heading_free=True, iterations=20, tol=1e-10):
         """Gauss–Newton (step halved while the cost rises) from R0; heading held when not ``heading_free``.
-        Returns (R0, b_g, b_a, cost)."""
+        It stops when a step lowers the cost by no more than ``tol`` of it, or promises no more on the
+        linear model. Returns (R0, b_g, b_a, cost)."""
         b = np.zeros(3) if bias is None else bias
         a = np.zeros(3) if accel_bias is None else accel_bias
         R0s, bs, as_, cs = self.solve_many(np.asarray(R0, dtype=float)[None], np.asarray(b, dtype=float)[None], np.asarray(a, dtype=float)[None], heading_free, iterations, tol)
@@ -166,8 +165,15 @@ class RigidProblem:
         for _ in range(iterations):
             if alive.size == 0:
                 break
+            step, gain = _gauss_newton_steps(H[alive][:, :, cols], r[alive])
+            # a start whose Gauss–Newton step promises no more than ``tol`` of its cost is at its minimum:
+            # it stops without trying the step (whose cost would differ from its own by rounding alone)
+            flat = gain <= tol * np.maximum(c[alive], 1.0)
+            alive, step = alive[~flat], step[~flat]
+            if alive.size == 0:
+                break
             dx = np.zeros((alive.size, 9))
-            dx[:, cols] = _gauss_newton_steps(H[alive][:, :, cols], r[alive])
+            dx[:, cols] = step
             pending, stopped = np.arange(alive.size), np.zeros(alive.size, dtype=bool)
             for _halving in range(30):
                 i = alive[pending]
@@ -199,26 +205,29 @@ class RigidProblem:
         return (*self.solve(R0s[i], bs[i], as_[i]), grid, costs)
 
 
-def _gauss_newton_steps(H: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Least-squares steps x minimising |H·x + r| for stacked problems H (m, N, p), r (m, N), by QR on
-    column-scaled H (one LAPACK factorisation of [H | r] per problem); the minimum-norm SVD least squares where a scaled H is rank-deficient or has fewer
-    rows than columns (one coarse bin: 2 levelling rows and 6 prior rows for 9 unknowns)."""
+def _gauss_newton_steps(H: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares steps x minimising |H·x + r| for stacked problems H (m, N, p), r (m, N), and the
+    decrease of ½|r|² each step promises on the linear model, ½(|r|² − |H·x + r|²) (m,). By QR on
+    column-scaled H: R of [H | r] = [[U, Qᵀr], [0, ·]] (Q never formed), so U·x = −(Qᵀr)[:p] and the
+    promised decrease is ½|(Qᵀr)[:p]|²; the minimum-norm SVD least squares where a scaled H is
+    rank-deficient or has fewer rows than columns (one coarse bin: 2 levelling rows and 6 prior rows
+    for 9 unknowns)."""
     m, N, p = H.shape
     scale = np.linalg.norm(H, axis=1)
     scale[scale == 0] = 1.0
     Hs = H / scale[:, None, :]
     x = np.empty((m, p))
+    gain = np.empty(m)
     full = np.zeros(m, dtype=bool)
     if N >= p:
-        # R of [Hs | r] (Householder, LAPACK's dgeqrf: Q is never formed) = [[U, Qᵀr], [0, ·]]; numpy's
-        # qr forms the tall Q and is several times slower on these few-column problems
-        aug = np.concatenate([Hs, r[:, :, None]], axis=2)
-        UR = np.stack([np.triu(dgeqrf(a)[0][:p]) for a in aug])  # (m, p, p + 1)
-        U, z = UR[:, :, :p], UR[:, :, p]
+        UR = np.linalg.qr(np.concatenate([Hs, r[:, :, None]], axis=2), mode="r")
+        U, z = UR[:, :p, :p], UR[:, :p, p]
         d = np.abs(np.diagonal(U, axis1=1, axis2=2))
         full = np.all(d > 1e-12 * np.maximum(d.max(axis=1, keepdims=True), 1e-300), axis=1)
-        for i in np.flatnonzero(full):
-            x[i] = solve_triangular(U[i], -z[i], check_finite=False)
+        if np.any(full):
+            x[full] = np.linalg.solve(U[full], -z[full][:, :, None])[:, :, 0]
+            gain[full] = 0.5 * np.einsum("mp,mp->m", z[full], z[full])
     for i in np.flatnonzero(~full):
         x[i] = np.linalg.lstsq(Hs[i], -r[i], rcond=None)[0]
-    return x / scale
+        gain[i] = 0.5 * (r[i] @ r[i] - np.sum((Hs[i] @ x[i] + r[i]) ** 2))
+    return x / scale, gain

@@ -20,7 +20,7 @@ from northbench.estimators.heading_search import (
     spatial_noise,
 )
 from northbench.estimators.preintegration import preintegrate
-from northbench.estimators.rigid import RigidProblem, prefix_products
+from northbench.estimators.rigid import RigidProblem, _gauss_newton_steps, prefix_products
 from northbench.estimators.spatial_graph import A, B, R, SpatialFactors
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.crlb import heading_bound
@@ -93,6 +93,37 @@ def test_solve_many_is_each_start_solved_alone(low_noise, compensation):
         np.testing.assert_allclose(Rb[i], R1, rtol=0, atol=1e-12)
         np.testing.assert_allclose(bb[i], b1, rtol=1e-9, atol=1e-15)
         assert cb[i] == pytest.approx(c1, rel=1e-10)
+
+
+def test_gauss_newton_steps_promise_the_linear_models_decrease():
+    """The promised decrease is ½(|r|² − |H·x + r|²) of the step returned, and the step is the least-squares
+    one: full-rank stacks (QR), a rank-deficient one and one with fewer rows than columns (SVD)."""
+    rng = np.random.default_rng(11)
+    H = rng.normal(size=(4, 30, 9)) * np.logspace(-3, 5, 9)  # columns scaled as the rigid problem's are
+    H[3, :, 8] = H[3, :, 7]  # rank-deficient
+    r = rng.normal(size=(4, 30))
+    for Hm, rm in ((H, r), (H[:, :7], r[:, :7])):
+        x, gain = _gauss_newton_steps(Hm, rm)
+        for i in range(Hm.shape[0]):
+            after = Hm[i] @ x[i] + rm[i]
+            assert gain[i] == pytest.approx(0.5 * (rm[i] @ rm[i] - after @ after), rel=1e-9)
+            ref = np.linalg.lstsq(Hm[i], -rm[i], rcond=None)[0]
+            assert 0.5 * np.sum((Hm[i] @ ref + rm[i]) ** 2) == pytest.approx(0.5 * (after @ after), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("compensation", ["exact", "zeroth"])
+def test_a_start_at_its_minimum_stops_without_trying_a_step(low_noise, compensation, monkeypatch):
+    """Solved again from its own minimum, a start's step promises less than the tolerance: it stops after
+    the one evaluation of its start, instead of halving a step whose cost differs by rounding alone."""
+    rec, truth, bins = low_noise
+    F = SpatialFactors(bins, truth.latitude, truth.sensor, compensation)
+    rp = RigidProblem(F, int(node_at(bins.node_time, 60.0)))
+    R0, b, a, c = rp.solve(F.level_attitude(0.4))
+    calls = []
+    real = RigidProblem.residuals_many
+    monkeypatch.setattr(RigidProblem, "residuals_many", lambda self, *x, **k: calls.append(1) or real(self, *x, **k))
+    R1, b1, a1, c1 = rp.solve(R0, b, a)
+    assert len(calls) == 1 and c1 == c and np.array_equal(R1, R0)
 
 
 @pytest.mark.parametrize("compensation", ["exact", "zeroth"])
