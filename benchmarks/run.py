@@ -88,6 +88,39 @@ def bench_preintegration(rows, quick):
     rows.append(("same, with the levelling summaries, compiled against numpy", f"{e*1e3:.1f} ms vs {c*1e3:.1f} ms", f"{c/e:.1f}x faster", "", ""))
 
 
+def bench_chain(rows, quick):
+    """The gyro chain's recursions (estimators.chain), compiled against the numpy path, at the sizes the
+    paper's spatial runs use: the coarse heading profile (36 starts, 60 bins of 10 s) and one start over a
+    10-min record in 1-s and 0.1-s bins."""
+    from northbench.estimators.chain import linear_chains, prefix_products, zeroth_chains
+    from northbench.scenarios.earth import earth_rate_ned
+    from northbench.scenarios.geometry import so3_exp
+    from northbench.scenarios.measurement import earth_turn
+
+    rng = np.random.default_rng(2)
+    omega = earth_rate_ned(np.radians(40.0))
+    n_rep = 5 if quick else 20
+    for m, n, dt in ((36, 60, 10.0), (1, 600, 1.0)):
+        R0 = so3_exp(rng.normal(size=(m, 3)))
+        theta = rng.normal(scale=0.3, size=(m, n, 3))
+        dts = np.full(n, dt)
+        P = np.swapaxes(earth_turn(omega, np.arange(n + 1) * dt), 1, 2)
+        a = best_of(lambda: zeroth_chains(R0, theta, dts, omega), n_rep)
+        b = best_of(lambda: zeroth_chains(R0, theta, dts, omega, P=P, kernel="numpy"), n_rep)
+        d = np.abs(zeroth_chains(R0, theta, dts, omega) - zeroth_chains(R0, theta, dts, omega, P=P, kernel="numpy")).max()
+        rows.append((f"zeroth-order gyro chain, {m} start(s) x {n} bins of {dt:g} s, compiled (estimators._chain_recursions) vs numpy sweeps", f"{a*1e3:.3f} ms vs {b*1e3:.2f} ms", f"{b/a:.0f}x faster", f"max difference {d:.0e}", ""))
+    A = so3_exp(rng.normal(scale=0.01, size=(1, 6000, 3)))
+    a, b = best_of(lambda: prefix_products(A), n_rep), best_of(lambda: prefix_products(A, "numpy"), n_rep)
+    d = np.abs(prefix_products(A) - prefix_products(A, "numpy")).max()
+    rows.append(("prefix products of the exact chain, 6,000 bins (0.1 s over 10 min), compiled vs numpy log-depth scan", f"{a*1e3:.3f} ms vs {b*1e3:.2f} ms", f"{b/a:.0f}x faster", f"max difference {d:.0e}", ""))
+    T = so3_exp(rng.normal(scale=0.2, size=(36, 59, 3)))
+    G = rng.normal(size=(36, 59, 3, 3))
+    D0 = so3_exp(rng.normal(size=(36, 3)))
+    a, b = best_of(lambda: linear_chains(T, G, D0), n_rep), best_of(lambda: linear_chains(T, G, D0, "numpy"), n_rep)
+    d = max(np.abs(x - y).max() / max(1.0, np.abs(y).max()) for x, y in zip(linear_chains(T, G, D0), linear_chains(T, G, D0, "numpy")))
+    rows.append(("linearised zeroth-order chain's sensitivities, 36 starts x 60 bins, compiled vs numpy", f"{a*1e3:.3f} ms vs {b*1e3:.2f} ms", f"{b/a:.0f}x faster", f"max relative difference {d:.0e}", ""))
+
+
 def bench_generation(rows, quick):
     from northbench.scenarios import ScenarioSpec, generate
 
@@ -137,7 +170,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", nargs="*")
     a = ap.parse_args(argv)
-    benches = {"preintegration": bench_preintegration, "generation": bench_generation, "estimators": bench_estimators, "plan": bench_plan}
+    benches = {"preintegration": bench_preintegration, "chain": bench_chain, "generation": bench_generation, "estimators": bench_estimators, "plan": bench_plan}
     rows = []
     for name, fn in benches.items():
         if a.only and name not in a.only:
