@@ -20,7 +20,7 @@ from northbench.estimators.heading_search import (
     spatial_noise,
 )
 from northbench.estimators.preintegration import preintegrate
-from northbench.estimators.rigid import RigidProblem, _gauss_newton_steps, prefix_products
+from northbench.estimators.rigid import RigidProblem, _gauss_newton_steps
 from northbench.estimators.spatial_graph import A, B, R, SpatialFactors
 from northbench.scenarios import ScenarioSpec, generate
 from northbench.scenarios.crlb import heading_bound
@@ -41,18 +41,7 @@ def _wrap(x):
     return np.angle(np.exp(1j * x))
 
 
-def test_prefix_products_equal_the_sequential_product():
-    rng = np.random.default_rng(3)
-    A_ = so3_exp(rng.normal(scale=0.5, size=(37, 3)))
-    Q = prefix_products(A_)
-    ref = np.eye(3)
-    for k in range(A_.shape[0] + 1):
-        np.testing.assert_allclose(Q[k], ref, atol=1e-12)
-        if k < A_.shape[0]:
-            ref = ref @ A_[k]
-
-
-def test_zeroth_chain_sweeps_equal_the_sequential_recursion(low_noise):
+def test_the_rigid_zeroth_chain_equals_the_per_bin_step(low_noise):
     rec, truth, bins = low_noise
     F = SpatialFactors(bins, truth.latitude, truth.sensor, "zeroth")
     rp = RigidProblem(F, bins.K)
