@@ -55,9 +55,18 @@ def _diagonal_blocks(scale: np.ndarray, dims: np.ndarray, starts: np.ndarray) ->
     return blocks
 
 
-def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams, prepare=None) -> tuple[gtsam.Values, int]:
-    """Minimise ``graph`` from ``values``; returns (the solution, outer iterations). ``prepare``, if
-    given, is called with each Values before the graph evaluates it (``SpatialFactors.arm``)."""
+def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gtsam.LevenbergMarquardtParams, prepare=None, gauss_newton_first: bool = False, keep_linear: bool = False):
+    """Minimise ``graph`` from ``values``; returns (the solution, outer iterations), and with
+    ``keep_linear`` the last linearisation too (a GaussianFactorGraph, None if none was made): at the
+    solution, or at the point one converged step before it. ``prepare``, if given, is called with each
+    Values before the graph evaluates it (``SpatialFactors.arm``).
+
+    ``gauss_newton_first``: the steps are Gauss–Newton's (the undamped system, λ = 0) for as long as
+    each passes the model-fidelity test; the first that does not (or an indeterminate system) starts
+    the λ schedule at the params' first λ, and from there the algorithm is gtsam's. For a start already
+    near the minimum: Marquardt's damping λ·diag(H) weighs on a direction by λ against that direction's
+    curvature relative to diag(H), which for the heading (a rotation common to every node) is the
+    smallest, so a fixed first λ slows exactly the direction the estimate is for."""
     prepare = prepare or (lambda v: None)
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
     qr = params.getLinearSolverType() in ("MULTIFRONTAL_QR", "SEQUENTIAL_QR")
@@ -71,26 +80,37 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
     starts = np.concatenate([[0], np.cumsum(dims)])
     zeros = {d: np.zeros(d) for d in set(dims.tolist())}
 
+    damped_steps = not gauss_newton_first
     x = values
     prepare(x)
     error = graph.error(x)
     iterations = 0
+    linear = None
+
+    def done(x, iterations):
+        return (x, iterations, linear) if keep_linear else (x, iterations)
+
     if error <= err_tol:
-        return x, 0
+        return done(x, 0)
     while True:
         prepare(x)
         linear = graph.linearize(x)
-        scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
-        blocks = _diagonal_blocks(scale, dims, starts)
+        blocks = None
         previous = error
         while True:  # tryLambda until a step is taken or the search stops
-            damped = gtsam.GaussianFactorGraph()
-            damped.push_back(linear)
-            sigma = 1.0 / np.sqrt(lam)
-            noise = {d: gtsam.noiseModel.Isotropic.Sigma(d, sigma) for d in set(dims.tolist())}
-            add = damped.add  # GaussianFactorGraph.add(key, A, b, model): a JacobianFactor built in C++
-            for key, block, dim in zip(keys, blocks, dims.tolist()):
-                add(key, block, zeros[dim], noise[dim])
+            if damped_steps:
+                if blocks is None:
+                    scale = _sqrt_hessian_diagonal(linear, keys, dims) if diagonal else np.ones(starts[-1])
+                    blocks = _diagonal_blocks(scale, dims, starts)
+                damped = gtsam.GaussianFactorGraph()
+                damped.push_back(linear)
+                sigma = 1.0 / np.sqrt(lam)
+                noise = {d: gtsam.noiseModel.Isotropic.Sigma(d, sigma) for d in set(dims.tolist())}
+                add = damped.add  # GaussianFactorGraph.add(key, A, b, model): a JacobianFactor built in C++
+                for key, block, dim in zip(keys, blocks, dims.tolist()):
+                    add(key, block, zeros[dim], noise[dim])
+            else:
+                damped = linear
             try:
                 tree = damped.eliminateMultifrontal(ordering, gtsam.EliminateQR) if qr else damped.eliminateMultifrontal(ordering)
                 delta = tree.optimize()
@@ -113,19 +133,25 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
                         successful = True
                     if abs(change) < rel_tol * error:
                         stop = True
+                elif not damped_steps and -lin_change < rel_tol * error:
+                    stop = True  # at the minimum, the undamped system's change is rounding of either sign
             if successful:
                 x, error = x_new, new_error
-                lam = max(lam / factor, lam_lo)
+                if damped_steps:
+                    lam = max(lam / factor, lam_lo)
                 break
             if stop:
                 break
+            if not damped_steps:  # the Gauss–Newton step failed: gtsam's schedule from its first λ
+                damped_steps = True
+                continue
             lam *= factor
             if lam >= lam_hi:
                 stop = True
                 break
         iterations += 1
         if stop and not successful:
-            return x, iterations
+            return done(x, iterations)
         if iterations >= params.getMaxIterations() or _converged(rel_tol, abs_tol, err_tol, previous, error):
-            return x, iterations
+            return done(x, iterations)
 

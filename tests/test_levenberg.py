@@ -102,6 +102,53 @@ def test_a_small_first_lambda_reaches_the_same_minimum_in_fewer_iterations(graph
     assert g.error(x) == pytest.approx(g.error(ref), rel=1e-9)
 
 
+def test_gauss_newton_first_reaches_the_same_minimum_in_fewer_iterations(graph):
+    """From the rigid start, undamped steps (``gauss_newton_first``) reach the minimum that gtsam's
+    optimiser reaches with its default first λ, in fewer iterations than a first λ of 1e-10 takes
+    (whose damping still weighs on the heading, the direction of least curvature against diag H)."""
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(C0, b, k, accel_bias=a)
+    damped = lm_params(100)
+    damped.setlambdaInitial(1e-10)
+    x, it = levenberg.optimize(g, v0, damped, gauss_newton_first=True)
+    _, it_damped = levenberg.optimize(g, v0, damped)
+    ref = gtsam.LevenbergMarquardtOptimizer(g, v0, _gtsam_default_lambda(100)).optimize()
+    assert it < it_damped
+    sigma = np.sqrt(marginal_covariances(g, ref, [R(0)])[R(0)][2, 2])
+    h = heading_from_matrix(F.nav_attitude(0, x.atRot3(R(0))))
+    h_ref = heading_from_matrix(F.nav_attitude(0, ref.atRot3(R(0))))
+    assert abs(wrap_angle(h - h_ref)) < 1e-4 * sigma
+    assert g.error(x) == pytest.approx(g.error(ref), rel=1e-9)
+
+
+def test_the_kept_linearisation_gives_the_solutions_covariances(graph):
+    """``keep_linear``: the last linearisation is at the solution or one converged step before it, so
+    the marginal covariances from it are those of the solution to 1e-6 of themselves (a converged step
+    is a small fraction of 1σ; at the rigid start, a whole step away, they differ by ~5e-6)."""
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(C0, b, k, accel_bias=a)
+    params = lm_params(100)
+    params.setlambdaInitial(1e-10)
+    x, _, linear = levenberg.optimize(g, v0, params, gauss_newton_first=True, keep_linear=True)
+    keys = [R(0), R(k), B]
+    kept = marginal_covariances(g, x, keys, linear=linear)
+    fresh = marginal_covariances(g, x, keys)
+    for key in keys:
+        assert np.abs(kept[key] - fresh[key]).max() <= 1e-6 * np.abs(fresh[key]).max()
+
+
+def test_gauss_newton_first_falls_back_to_damping_far_from_the_minimum(graph):
+    """2.4 rad from the rigid minimum a Gauss–Newton step raises the cost; the damped schedule then takes
+    over and reaches the minimum gtsam's optimiser reaches from there."""
+    F, g, k, C0, b, a = graph
+    v0 = F.initial_values(so3_exp(np.array([1.0, -0.8, 2.0])) @ C0, b + 1e-4, k, accel_bias=a)
+    params = _gtsam_default_lambda(30)
+    ref = gtsam.LevenbergMarquardtOptimizer(g, v0, params).optimize()
+    x, _ = levenberg.optimize(g, v0, params, gauss_newton_first=True)
+    assert g.error(x) == pytest.approx(g.error(ref), rel=1e-9)
+    assert _max_rotation_difference(x, ref, k) < 1e-6
+
+
 @pytest.fixture(scope="module", params=["constant", "gauss-markov"])
 def blocks(request):
     """A 60-s record preintegrated at 1-s bins: a constant gyro bias (one bias key) or a Gauss–Markov one
