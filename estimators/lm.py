@@ -4,8 +4,13 @@ Spatial model: gtsam's Levenberg–Marquardt algorithm (``levenberg.optimize``: 
 damping and elimination, the loop in Python so that the Python factors see the caller's Values) on the
 factors of ``spatial_graph`` — the very factors ``isam2`` uses, so that batch against incremental is the
 only difference. gtsam rather than scipy because the gyro factors are gtsam's own C++ AHRSFactor on the
-SO(3) manifold. The first λ is ``FIRST_LAMBDA`` rather than gtsam's 1e-5: every solve starts at a rigid
-minimum, where Gauss–Newton steps are already good and heavier damping only adds iterations.
+SO(3) manifold. Every solve starts at a rigid minimum, where Gauss–Newton steps are already good, so
+its steps are Gauss–Newton's (undamped) until one fails the model-fidelity test; damping then starts at
+``FIRST_LAMBDA`` (rather than gtsam's 1e-5). A fixed first λ would damp the heading most of all:
+Marquardt's λ·diag(H) weighs on a direction against its curvature relative to diag(H), and for the
+heading, a rotation common to every node, that ratio falls with the number of bins (~5e-12 for
+6,000 bins of 0.1 s, ~5e-10 for 600 of 1 s, at a tactical grade), so at λ = 1e-10 each solve crept to
+its minimum over 4–6 steps.
 
 Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse direct steps
 (``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
@@ -31,7 +36,7 @@ from northbench.scenarios.geometry import node_at
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .heading_search import CoarseSearch, global_start, honest_sigma, lm_params, spatial_noise
+from .heading_search import CoarseSearch, honest_sigma, lm_params, spatial_noise
 from .levenberg import optimize
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
@@ -40,12 +45,15 @@ from .rigid import RigidProblem
 from .spatial_graph import A, B, R, SpatialFactors
 
 
-FIRST_LAMBDA = 1e-10  # the first damping λ of each spatial solve (benchmarks/RESULTS.md, "lm with the two changes")
+FIRST_LAMBDA = 1e-10  # the damping λ once a Gauss–Newton step of a spatial solve has failed
+# a rigid start stops once a step lowers its cost by no more than this fraction: the full-graph solve
+# from it ends at the same minimum (to its own tolerance) as from a start refined to 1e-10
+START_TOL = 1e-6
 
 
 class LevenbergMarquardt(Estimator):
     name = "lm"
-    version = "1.5"
+    version = "1.6"
     models = ("spatial", "planar")
     family = "smoother"
     param_constraints = {
@@ -90,24 +98,28 @@ class LevenbergMarquardt(Estimator):
             candidates = []
             if not settled:
                 search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid, preintegrated=(self.bin_s, bins))
-                candidates.append(global_start(search, rp, bins.node_time[k_end]))
+                st = search.best(bins.node_time[k_end])  # global_start's refinement, to the start's tolerance
+                candidates.append(rp.solve(st.C0, st.bias, st.accel_bias, tol=START_TOL))
             if prev is not None:
-                candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A)))
+                candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A), tol=START_TOL))
             C0, b, a, _ = min(candidates, key=lambda c: c[3])
             v0 = F.initial_values(C0, b, k_end, accel_bias=a)
             params = lm_params(self.max_iterations)
             params.setlambdaInitial(FIRST_LAMBDA)
-            best = optimize(g, v0, params, prepare=lambda v, k=k_end: F.arm(v, k))[0]
+            best, _, linear = optimize(g, v0, params, prepare=lambda v, k=k_end: F.arm(v, k), gauss_newton_first=True, keep_linear=True)
             F.arm(best, k_end)
             prev = best
-            s0 = self._report(out, F, g, best, k_end, search)
+            s0 = self._report(out, F, g, best, k_end, search, linear)
             settled = bool(np.isfinite(s0) and s0 < np.radians(self.settle_sigma_deg))
         return out.build()
 
     @staticmethod
-    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int, search=None) -> float:
+    def _report(out: EstimateBuilder, F: SpatialFactors, g, values, k_end: int, search=None, linear=None) -> float:
+        """Add the estimate at ``values`` to ``out``; the covariances from ``linear`` (the solve's last
+        linearisation: at ``values`` or one converged step, a small fraction of 1σ, before) where given.
+        Returns the initial heading's 1σ (rad)."""
         bk = F.bias_key(k_end)
-        m = marginal_covariances(g, values, [R(0), R(k_end), bk])
+        m = marginal_covariances(g, values, [R(0), R(k_end), bk], linear=linear)
         c0, ck, cb = m[R(0)], m[R(k_end)], m[bk]
         h0, s0 = heading_with_sigma(F.nav_attitude(0, values.atRot3(R(0))), c0)
         hk, sk = heading_with_sigma(F.nav_attitude(k_end, values.atRot3(R(k_end))), ck)

@@ -13,9 +13,10 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 
-def marginal_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys, dim: int = 3) -> dict:
-    """{key: (dim, dim) covariance} for ``keys``; every variable of the graph must have dimension ``dim``."""
-    gfg = graph.linearize(values)
+def marginal_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys, dim: int = 3, linear: gtsam.GaussianFactorGraph | None = None) -> dict:
+    """{key: (dim, dim) covariance} for ``keys``; every variable of the graph must have dimension ``dim``.
+    ``linear``: the graph already linearised (near ``values``), used instead of linearising it again."""
+    gfg = graph.linearize(values) if linear is None else linear
     S = gfg.sparseJacobian_()
     rows, cols, vals = S[0].astype(int) - 1, S[1].astype(int) - 1, S[2]
     all_keys = sorted(gfg.keys())  # sparseJacobian_ orders columns by sorted key, the rhs last
