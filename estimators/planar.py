@@ -30,6 +30,9 @@ from .base import Estimate, EstimateBuilder, Problem, UnsupportedInput
 from .planar_rigid import rigid_start
 from .preintegration import preintegrate
 
+FIRST_LAMBDA = 1e-6  # the damping λ once a Gauss–Newton step has failed to lower the cost
+MIN_LAMBDA = 1e-12
+
 
 class PlanarProblem:
     def __init__(self, problem: Problem, compensation: str, bin_s: float):
@@ -163,11 +166,14 @@ class PlanarProblem:
         Not scipy's least_squares: on sparse problems its trust-region step is solved iteratively
         (LSMR), and the tight yaw chain of 0.1-s bins (6000 nodes) makes that orders of magnitude slower
         than a direct solve, for the same minimum. Each step: ``solve_bordered`` of the damped normal
-        equations."""
+        equations. The steps are Gauss–Newton's (λ = 0) until one fails to lower the cost; damping then
+        starts at ``FIRST_LAMBDA``. Every start is near its minimum, and Marquardt's λ·diag(H) damps
+        the heading, a rotation common to every node whose curvature is a tiny fraction of diag(H),
+        most of all (``lm``'s docstring)."""
         x = np.asarray(x0, dtype=float).copy()
         r = self.residuals(x, K)
         cost = 0.5 * float(r @ r)
-        lam = 1e-6
+        lam = 0.0
         for _ in range(max_iterations):
             diag, off, hx, hz, hxx, hzz, g = self.normal_terms(x, r, K)
             D = np.maximum(np.concatenate([diag, [hxx, hzz]]), 1e-300)
@@ -182,10 +188,13 @@ class PlanarProblem:
                     cn = 0.5 * float(rn @ rn)
                     if cn <= cost:
                         break
-                lam *= 10.0
+                    if cn - cost <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12:
+                        return x, cost  # at the minimum: the step's change of the cost is rounding
+                lam = FIRST_LAMBDA if lam == 0.0 else 10.0 * lam
                 if lam > 1e12:
                     return x, cost
-            lam = max(lam / 10.0, 1e-12)
+            if lam > 0.0:
+                lam = max(lam / 10.0, MIN_LAMBDA)
             converged = cost - cn <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12
             x, r, cost = xn, rn, cn
             if converged:
@@ -209,20 +218,20 @@ class PlanarProblem:
 
     def solve_batch(self, starts: int = 0) -> Estimate:
         """Solve on the data up to each evaluation time, from the rigid reduction's global minimum
-        (``planar_rigid.rigid_start``), the last solution continued, and ``starts`` cold starts spread
-        round the circle; the lowest cost is kept."""
+        (``planar_rigid.rigid_start``), the last solution continued by the rigid minimum's node-to-node
+        increments (with the last solution's biases), and ``starts`` cold starts spread round the circle;
+        the lowest cost is kept."""
         b = self.bins
         out = EstimateBuilder(self.problem.eval_times, {"compensation": self.compensation, "model": "planar"})
         prev = None
         for te in self.problem.eval_times:
             K = int(max(np.searchsorted(b.node_time, te + 1e-9, side="right") - 1, 1))
             K = min(K, b.K)
-            cands = [rigid_start(self, K)] + [self.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
+            rigid = rigid_start(self, K)
+            cands = [rigid] + [self.initial(p, K) for p in np.linspace(-np.pi, np.pi, starts, endpoint=False)]
             if prev is not None:
                 px, pK = prev
-                xw = self.initial(0.0, K, px[pK + 1], px[pK + 2])
-                xw[: pK + 1] = px[: pK + 1]
-                xw[pK + 1 : K + 1] = px[pK] + (xw[pK + 1 : K + 1] - xw[pK])
+                xw = np.concatenate([px[: pK + 1], px[pK] + (rigid[pK + 1 : K + 1] - rigid[pK]), px[pK + 1 : pK + 3]])
                 cands.append(xw)
             best = min((self.solve(x0, K) for x0 in cands), key=lambda r: r[1])[0]
             prev = (best, K)
