@@ -56,6 +56,16 @@ def R(k: int) -> int:
     return gtsam.symbol("r", int(k))
 
 
+_ROT_KEYS: list[int] = []
+
+
+def rot_keys(k0: int, k1: int) -> list[int]:
+    """[R(k0), …, R(k1 − 1)], from one list of keys made once (a gtsam.symbol call costs ~1 µs)."""
+    if len(_ROT_KEYS) < k1:
+        _ROT_KEYS.extend(R(k) for k in range(len(_ROT_KEYS), k1))
+    return _ROT_KEYS[k0:k1]
+
+
 def Bk(k: int) -> int:
     """Key of the gyro bias at node k (a constant bias is b_0)."""
     return gtsam.symbol("b", int(k))
@@ -127,7 +137,7 @@ class ZerothGyro:
     def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         b = self.bins
         n = k1 - k0
-        keys = [R(k) for k in range(k0, k1 + 1)]
+        keys = rot_keys(k0, k1 + 1)
         per_bin = len(bias_keys) > 1
         ks = slice(k0, k1)
         cov = np.zeros((3 * n, 3 * n))
@@ -190,7 +200,7 @@ class Levelling:
     def factor(self, k0: int, k1: int, bias_keys) -> gtsam.CustomFactor:
         n = k1 - k0
         m = self.model
-        keys = [R(k) for k in range(k0, k1)]
+        keys = rot_keys(k0, k1)
         per_bin = len(bias_keys) > 1
         ks = slice(k0, k1)
         PMs, PGneg = m.PM[ks].reshape(2 * n, 3), -m.PG[ks]
@@ -239,7 +249,8 @@ class Pass:
     def _read(self):
         if self._Rs is None:
             v, F = self.values, self.F
-            self._Rs = np.array([v.atRot3(R(k)).matrix() for k in range(self.k_end + 1)])
+            at = v.atRot3
+            self._Rs = np.array([at(key).matrix() for key in rot_keys(0, self.k_end + 1)])
             bg = np.array([v.atVector(key) for key in F.bias_keys(0, self.k_end)])
             self._bias = np.ascontiguousarray(np.broadcast_to(bg, (self.k_end, 3)))
         return self._Rs, self._bias
@@ -280,6 +291,7 @@ class SpatialFactors:
         self.accel_bias_sigma = np.maximum(np.asarray(sensor.accel.bias_sigma, dtype=float), MIN_ACCEL_BIAS_SIGMA)
         self.levelling = Levelling(bins, bin_up_reference(self.omega, bins.t_mid, bins.node_time, compensation))
         self.zeroth = ZerothGyro(bins, self.omega)
+        self._graph_factors: dict = {}  # graph()'s factors: the priors, and each block (k0, k1) of bins
 
     # --- keys ------------------------------------------------------------------------------------
     def bias_key(self, k: int) -> int:
@@ -335,7 +347,8 @@ class SpatialFactors:
         k1 = k0 + 1 if k1 is None else k1
         if self.compensation == "zeroth":
             return [self.zeroth.factor(k0, k1, self.bias_keys(k0, k1))] + self.bias_steps(k0, k1)
-        return [gtsam.AHRSFactor(R(k), R(k + 1), self.bias_key(k), self._pims[k]) for k in range(k0, k1)] + self.bias_steps(k0, k1)
+        keys = rot_keys(k0, k1 + 1)
+        return [gtsam.AHRSFactor(keys[i], keys[i + 1], self.bias_key(k), self._pims[k]) for i, k in enumerate(range(k0, k1))] + self.bias_steps(k0, k1)
 
     def level(self, k0: int, k1: int | None = None):
         """The levelling factor of bins k0..k1−1 (of bin k0 alone by default)."""
@@ -343,15 +356,21 @@ class SpatialFactors:
         return self.levelling.factor(k0, k1, self.bias_keys(k0, k1))
 
     def graph(self, k_end: int) -> gtsam.NonlinearFactorGraph:
-        """All factors using nodes 0..k_end."""
+        """All factors using nodes 0..k_end. The factors of each block of bins are made once and shared
+        by every graph that holds the block (a batch smoother's graphs at successive evaluation times)."""
+        cache = self._graph_factors
+        if "priors" not in cache:
+            cache["priors"] = [self.bias_prior(), self.accel_bias_prior()]
         g = gtsam.NonlinearFactorGraph()
-        g.add(self.bias_prior())
-        g.add(self.accel_bias_prior())
+        for f in cache["priors"]:
+            g.add(f)
         for k0 in range(0, k_end, LEVEL_BLOCK):
             k1 = min(k0 + LEVEL_BLOCK, k_end)
-            for f in self.gyro(k0, k1):
+            block = cache.get((k0, k1))
+            if block is None:
+                block = cache[(k0, k1)] = self.gyro(k0, k1) + [self.level(k0, k1)]
+            for f in block:
                 g.add(f)
-            g.add(self.level(k0, k1))
         return g
 
     # --- frames and values -----------------------------------------------------------------------
@@ -398,8 +417,8 @@ class SpatialFactors:
         v = gtsam.Values()
         bias = np.asarray(bias, dtype=float)
         Rs = self.chains(np.asarray(C0, dtype=float)[None], bias[None], k_end)[0]
-        for k in range(k_end + 1):
-            v.insert(R(k), gtsam.Rot3(Rs[k]))
+        for key, Rk in zip(rot_keys(0, k_end + 1), Rs):
+            v.insert(key, gtsam.Rot3(Rk))
         v.insert(B, bias)
         for k in range(1, k_end + 1):
             self.insert_bias(v, k, bias)
