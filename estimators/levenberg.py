@@ -63,7 +63,9 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
 
     ``gauss_newton_first``: the steps are Gauss–Newton's (the undamped system, λ = 0) for as long as
     each passes the model-fidelity test; the first that does not (or an indeterminate system) starts
-    the λ schedule at the params' first λ, and from there the algorithm is gtsam's. For a start already
+    the λ schedule at the params' first λ, and from there the algorithm is gtsam's. A Gauss–Newton step
+    whose predicted decrease is below the relative tolerance ends the solve: it is taken, and the cost
+    it would change by less than the tolerance is not evaluated. For a start already
     near the minimum: Marquardt's damping λ·diag(H) weighs on a direction by λ against that direction's
     curvature relative to diag(H), which for the heading (a rotation common to every node) is the
     smallest, so a fixed first λ slows exactly the direction the estimate is for."""
@@ -121,6 +123,11 @@ def optimize(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, params: gt
             if solved:
                 old_lin = linear.error(gtsam.VectorValues.Zero(delta))
                 lin_change = old_lin - linear.error(delta)
+                if not damped_steps and 0 <= lin_change < rel_tol * error:
+                    # a Gauss–Newton step that promises less than the convergence tolerance: the solve
+                    # has converged; the step is taken without evaluating the cost it cannot change
+                    iterations += 1
+                    return done(x.retract(delta), iterations)
                 if lin_change >= 0:
                     x_new = x.retract(delta)
                     prepare(x_new)
