@@ -142,6 +142,9 @@ class Campaign:
     description: str = ""
     source: str = "campaign"
     points: list[tuple[dict, ScenarioSpec]] = field(default_factory=list)
+    # the tasks ``units`` made, by (point index, seed index, estimator index): a run's keys are two
+    # content hashes of its whole identity, and a campaign is planned (keys, run ids) and then run
+    _tasks: dict = field(default_factory=dict, repr=False, compare=False)
 
     # --- construction --------------------------------------------------------------------------
     @classmethod
@@ -332,8 +335,15 @@ class Campaign:
                     threshold_deg=self.threshold_deg,
                     bound_bin_s=self.bound_bin_s,
                 )
-                u.tasks = [self.task(u, e) for e in self.estimators]
+                u.tasks = [self._task_of(u, j, e) for j, e in enumerate(self.estimators)]
                 yield u
+
+    def _task_of(self, unit: Unit, j: int, est: EstimatorConfig) -> Task:
+        at = (unit.point_index, unit.seed_index, j)
+        t = self._tasks.get(at)
+        if t is None or t.estimator is not est:
+            t = self._tasks[at] = self.task(unit, est)
+        return t
 
     def task(self, unit: Unit, est: EstimatorConfig) -> Task:
         identity = {
