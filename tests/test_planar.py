@@ -116,3 +116,30 @@ def test_bordered_solve_is_backward_stable_on_the_damped_normal_equations(record
         assert res <= 1e-12 * abs(Hd).max() * np.abs(dx).max()
         ref = splu(Hd).solve(-g)  # undamped 0.1-s bins: condition ~1e10, so agreement to ~κ·ε = 1e-6
         assert np.abs(dx - ref).max() <= 1e-6 * np.abs(ref).max()
+
+
+def test_the_warm_start_continues_the_last_solution(record, monkeypatch):
+    """``solve_batch`` starts each evaluation time from the rigid minimum and from the last solution
+    continued; the continuation must start near the minimum (a chain restarted at the wrong heading
+    costs ~1e12 here) and reach the same minimum as the rigid start."""
+    rec, truth = record
+    starts = []
+    solve = PlanarProblem.solve
+
+    def recorded(self, x0, K, max_iterations=100):
+        x, c = solve(self, x0, K, max_iterations)
+        r = self.residuals(np.asarray(x0, dtype=float), K)
+        starts.append((K, 0.5 * float(r @ r), c))
+        return x, c
+
+    monkeypatch.setattr(PlanarProblem, "solve", recorded)
+    for compensation in ("exact", "zeroth"):
+        starts.clear()
+        pp = PlanarProblem(Problem(rec, truth.latitude, truth.sensor.prior(), np.array([30.0, 60.0, 120.0]), "planar"), compensation, 1.0)
+        pp.solve_batch()
+        warm = starts[2::2]  # the first time has the rigid start alone; later ones: rigid, then warm
+        rigid = starts[1::2]
+        assert len(warm) == 2
+        for (K, c0, c), (_, _, c_rigid) in zip(warm, rigid):
+            assert c0 < 10.0 * c  # started near its minimum
+            assert c == pytest.approx(c_rigid, rel=1e-9)
