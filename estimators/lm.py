@@ -8,9 +8,9 @@ SO(3) manifold. Every solve starts at a rigid minimum, where Gauss–Newton step
 its steps are Gauss–Newton's (undamped) until one fails the model-fidelity test; damping then starts at
 ``FIRST_LAMBDA`` (rather than gtsam's 1e-5). A fixed first λ would damp the heading most of all:
 Marquardt's λ·diag(H) weighs on a direction against its curvature relative to diag(H), and for the
-heading, a rotation common to every node, that ratio falls with the number of bins (~5e-12 for
-6,000 bins of 0.1 s, ~5e-10 for 600 of 1 s, at a tactical grade), so at λ = 1e-10 each solve crept to
-its minimum over 4–6 steps.
+heading, a rotation common to every node, that ratio is the smallest and falls with the number of
+bins, far below 1e-10 on the paper's fine bins (``benchmarks/damping_curvature.py``), so with damping
+from the first step each solve crept to its minimum.
 
 Planar model (the paper's own method, §V): Levenberg–Marquardt with sparse direct steps
 (``planar.PlanarProblem``) on heading at every node plus the two gyro biases, with the zeroth-order
