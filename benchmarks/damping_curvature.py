@@ -54,12 +54,11 @@ def main(argv=None) -> int:
     from northbench.estimators.preintegration import preintegrate
     from northbench.estimators.spatial_graph import SpatialFactors
     from northbench.scenarios import ScenarioSpec, generate
+    from northbench.scenarios.earth import attitude_from_euler
 
     rec, truth = generate(ScenarioSpec(**dict(RECORD, grade=a.grade, gyro_sigma_deg_h=a.sigma), gyro_axes="xyz"), SEED)
     sensor = truth.sensor.prior()
     N, vrw = spatial_noise(sensor)
-    from northbench.scenarios.earth import attitude_from_euler
-
     C0 = attitude_from_euler(truth.roll[0], truth.pitch[0], truth.yaw[0]).as_matrix()[0]
     print(f"{a.grade}, σ = {a.sigma:g}°/h: μ = smallest eigenvalue of D^-½·H·D^-½, D = diag(H)")
     print(f"{'bin (s)':>8}{'t (s)':>7}{'bins':>7}{'μ':>11}{'max D':>11}")
