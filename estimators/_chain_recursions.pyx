@@ -14,6 +14,19 @@ Matrices are 3×3 row-major; units rad, rad/s, s. No Python object is touched in
 from libc.math cimport cos, sin, sqrt
 
 
+# The SHA-256 of this file's bytes as it was built, baked in by setup.py (empty in a build without it):
+# ``kernels.load`` compares it with the .pyx installed beside the module and refuses a build that differs.
+cdef extern from *:
+    """
+    #ifndef NB_SOURCE_DIGEST
+    #define NB_SOURCE_DIGEST ""
+    #endif
+    """
+    const char* NB_SOURCE_DIGEST
+
+SOURCE_DIGEST = NB_SOURCE_DIGEST.decode("ascii")
+
+
 cdef inline void _mul(const double* A, const double* B, double* C) noexcept nogil:
     """C = A·B (3×3, row-major; C must not alias A or B)."""
     cdef int i, j

@@ -21,6 +21,19 @@ touched inside the loop.
 from libc.math cimport cos, sin, sqrt
 
 
+# The SHA-256 of this file's bytes as it was built, baked in by setup.py (empty in a build without it):
+# ``kernels.load`` compares it with the .pyx installed beside the module and refuses a build that differs.
+cdef extern from *:
+    """
+    #ifndef NB_SOURCE_DIGEST
+    #define NB_SOURCE_DIGEST ""
+    #endif
+    """
+    const char* NB_SOURCE_DIGEST
+
+SOURCE_DIGEST = NB_SOURCE_DIGEST.decode("ascii")
+
+
 cdef inline void _matrix(double x, double y, double z, double w, double* R) noexcept nogil:
     """Rotation matrix (row-major) of a unit quaternion, in the homogeneous form (exact for unit q)."""
     cdef double ww = w * w, xx = x * x, yy = y * y, zz = z * z
