@@ -19,7 +19,7 @@ import numpy as np
 from northbench.scenarios.geometry import SMALL_ANGLE2, so3_exp
 from northbench.scenarios.measurement import zeroth_order_earth_rotation
 
-from . import _chain_recursions
+from .kernels import _chain_recursions  # through kernels.load: refused unless built from its .pyx
 
 KERNELS = ("compiled", "numpy")
 

@@ -43,7 +43,9 @@ import numpy as np
 from northbench.scenarios.record import ImuRecord
 from northbench.scenarios.geometry import node_indices, quat_exp_components, quat_mul_components, skew
 
-from ._preintegral_sums import bin_sums
+from .kernels import _preintegral_sums  # through kernels.load: refused unless built from its .pyx
+
+bin_sums = _preintegral_sums.bin_sums
 
 MIN_BIN_S = 0.01
 MAX_BIN_S = 60.0
