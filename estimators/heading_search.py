@@ -142,8 +142,9 @@ class CoarseSearch:
         return float(np.sqrt(np.sum(p * d**2)))
 
 
-def global_start(search: CoarseSearch, rp: RigidProblem, t_end: float):
+def global_start(search: CoarseSearch, rp: RigidProblem, t_end: float, tol: float = 1e-10):
     """The coarse search's global minimum on the data up to t_end, refined to the rigid minimum of
-    ``rp`` (the estimator's own bins and compensation): (C_nb at t0, b_g, b_a, cost)."""
+    ``rp`` (the estimator's own bins and compensation) to ``tol`` (``RigidProblem.solve``'s stopping
+    fraction of the cost): (C_nb at t0, b_g, b_a, cost)."""
     st = search.best(t_end)
-    return rp.solve(st.C0, st.bias, st.accel_bias)
+    return rp.solve(st.C0, st.bias, st.accel_bias, tol=tol)

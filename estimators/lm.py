@@ -36,7 +36,7 @@ from northbench.scenarios.geometry import node_at
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem, heading_with_sigma
-from .heading_search import CoarseSearch, honest_sigma, lm_params, spatial_noise
+from .heading_search import CoarseSearch, global_start, honest_sigma, lm_params, spatial_noise
 from .levenberg import optimize
 from .marginals import marginal_covariances
 from .planar import PlanarProblem
@@ -98,8 +98,7 @@ class LevenbergMarquardt(Estimator):
             candidates = []
             if not settled:
                 search = search or CoarseSearch(rec, lat, sensor, self.coarse_bin_s, self.heading_grid, preintegrated=(self.bin_s, bins))
-                st = search.best(bins.node_time[k_end])  # global_start's refinement, to the start's tolerance
-                candidates.append(rp.solve(st.C0, st.bias, st.accel_bias, tol=START_TOL))
+                candidates.append(global_start(search, rp, bins.node_time[k_end], tol=START_TOL))
             if prev is not None:
                 candidates.append(rp.solve(prev.atRot3(R(0)).matrix(), prev.atVector(B), prev.atVector(A), tol=START_TOL))
             C0, b, a, _ = min(candidates, key=lambda c: c[3])
