@@ -188,14 +188,14 @@ class PlanarProblem:
                     cn = 0.5 * float(rn @ rn)
                     if cn <= cost:
                         break
-                    if cn - cost <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12:
+                    if negligible(cn - cost, cost, dx):
                         return x, cost  # at the minimum: the step's change of the cost is rounding
                 lam = FIRST_LAMBDA if lam == 0.0 else 10.0 * lam
                 if lam > 1e12:
                     return x, cost
             if lam > 0.0:
                 lam = max(lam / 10.0, MIN_LAMBDA)
-            converged = cost - cn <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12
+            converged = negligible(cost - cn, cost, dx)
             x, r, cost = xn, rn, cn
             if converged:
                 break
@@ -238,6 +238,13 @@ class PlanarProblem:
             s0, sK, sbx, sbz = self.covariance_terms(best, K)
             out.add(best[K], sK, best[0], s0, [best[K + 1], 0.0, best[K + 2]], [sbx, np.inf, sbz])
         return out.build()
+
+
+def negligible(change: float, cost: float, dx: np.ndarray) -> bool:
+    """True when a step ``dx`` changing the cost by ``change`` (the rise of a rejected step, the fall of
+    an accepted one) is negligible: a change of no more than 1e-12 of the cost, or a step under 1e-12
+    in every component. ``PlanarProblem.solve`` stops there."""
+    return change <= 1e-12 * max(cost, 1e-300) or float(np.max(np.abs(dx))) < 1e-12
 
 
 def solve_bordered(diag, off, hx, hz, hxx, hzz, rhs):
