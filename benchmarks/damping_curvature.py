@@ -25,17 +25,13 @@ from benchmarks.paper_runs import RECORD, SEED  # noqa: E402
 
 
 def smallest_scaled_eigenvalue(linear) -> tuple[float, float]:
-    import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    S = linear.sparseJacobian_()
-    rows, cols, vals = S[0].astype(int) - 1, S[1].astype(int) - 1, S[2]
-    n = int(cols.max())  # the last column is the right-hand side
-    keep = cols < n
-    J = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(int(rows.max()) + 1, n))
-    H = (J.T @ J).tocsc()
-    d = np.sqrt(H.diagonal())
-    lu = splu((sp.diags(1 / d) @ H @ sp.diags(1 / d)).tocsc())
+    from northbench.estimators.marginals import scaled_information
+
+    Hs, d = scaled_information(linear)  # D^-½·H·D^-½, as marginal_covariances builds it
+    n = Hs.shape[0]
+    lu = splu(Hs)
     x = np.random.default_rng(0).standard_normal(n)
     for _ in range(200):
         y = lu.solve(x)
