@@ -48,7 +48,6 @@ from .preintegration import Bins
 MIN_BIAS_SIGMA = 1e-12  # rad/s: a "known" gyro bias (σ 0) is taken as this
 MIN_ACCEL_BIAS_SIGMA = 1e-9  # m/s²
 MIN_STEP_SIGMA = 1e-15  # rad/s: floor of a varying axis's bias-step 1σ (a step of 0 s)
-TIE_RATIO = 1e-3  # step 1σ of a bias axis that does not vary, per its turn-on σ (see bias_steps)
 FREE_SIGMA = 1.0  # rad/s: the prior of a turn-on state that no decay reaches (it enters no other factor)
 
 
@@ -321,13 +320,10 @@ class SpatialFactors:
         if not self.varying:
             return []
         dt = self.bins.dt[k0:k1]
-        phi, one_minus, q = self.bias_model.transition(dt)
-        # an axis that does not vary (beside ones that do) is tied node to node with a step 1σ of
-        # TIE_RATIO × its turn-on σ: stiff enough that it does not wander (the bound, which holds it
-        # exactly, does not move at this tie), not so stiff that Levenberg–Marquardt's damping
-        # λ·diag(H) freezes the common mode of the tied biases
-        tie = TIE_RATIO * self.bias_sigma
-        sig = np.where(self.bias_model.axis_varying, np.maximum(np.sqrt(q), MIN_STEP_SIGMA), tie)
+        phi, one_minus, _ = self.bias_model.transition(dt)
+        # an axis that does not vary (beside ones that do) is tied node to node (the bias model's
+        # TIE_RATIO × its turn-on σ, floored as the prior's)
+        sig = self.bias_model.step_sigma(dt, MIN_STEP_SIGMA, MIN_BIAS_SIGMA)
         out = []
         for i, k in enumerate(range(k0, k1)):
             noise = gtsam.noiseModel.Diagonal.Sigmas(sig[i])

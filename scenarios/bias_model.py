@@ -19,6 +19,10 @@ Where no axis has a Gauss–Markov part the turn-on bias c is not a separate sta
 and b_{k+1} = b_k + w_k.
 
 ``kind`` names the model: "constant", "random-walk" or "gauss-markov".
+
+Where some axes vary and others do not, an estimator that carries a bias state per node ties each
+axis that does not vary from node to node with a step 1σ of ``TIE_RATIO`` × its turn-on σ
+(``BiasModel.step_sigma``); the bound holds such an axis exactly.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 KINDS = ("constant", "random-walk", "gauss-markov")
+TIE_RATIO = 1e-3  # step 1σ of a bias axis that does not vary, per its turn-on σ (see step_sigma)
 
 
 @dataclass(frozen=True)
@@ -80,6 +85,15 @@ class BiasModel:
         """Var w per step (..., 3): σ_g²·(1 − φ²) + K²·Δt."""
         phi = self.decay(dt)
         return self.gm_sigma**2 * (1.0 - phi**2) + self.rrw**2 * np.asarray(dt, dtype=float)[..., None]
+
+    def step_sigma(self, dt, min_sigma: float = 0.0, min_turn_on_sigma: float = 0.0) -> np.ndarray:
+        """1σ per step (..., 3) of a per-node bias state: √Var w on the axes that vary (at least
+        ``min_sigma``); an axis that does not vary (beside ones that do) is tied node to node with
+        ``TIE_RATIO`` × its turn-on σ (that σ at least ``min_turn_on_sigma``): stiff enough that it
+        does not wander (the bound, which holds it exactly, does not move at this tie), not so stiff
+        that Levenberg–Marquardt's damping λ·diag(H) freezes the common mode of the tied biases."""
+        tie = TIE_RATIO * np.maximum(self.turn_on_sigma, min_turn_on_sigma)
+        return np.where(self.axis_varying, np.maximum(np.sqrt(self.step_variance(dt)), min_sigma), tie)
 
     def initial_variance(self) -> np.ndarray:
         """Var b_0 = σ_c² + σ_g² (3,)."""
