@@ -15,24 +15,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from northbench.scenarios.earth import OMEGA_IE, level_from_specific_force, normal_gravity
-from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, quat_from_euler_zyx, quat_to_matrix
+from northbench.scenarios.earth import OMEGA_IE, normal_gravity
+from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA
+from northbench.scenarios.measurement import static_attitude
 
 from . import params as P
 from .base import Estimate, EstimateBuilder, Estimator, Problem
 
 
 MOTION_LIMIT_RAD = np.radians(0.5)
-
-
-def static_attitude(f: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, heading) in rad of a static body from its mean specific force or "up" direction
-    ``f`` and its mean gyro rate ``w`` (body frame, rad/s): roll and pitch from ``f``, heading
-    atan2(−ω_E, ω_N) of the levelled rate (the paper's eq. 1)."""
-    roll, pitch = level_from_specific_force(f)
-    C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)
-    wl = C_lev @ w
-    return roll, pitch, float(np.arctan2(-wl[1], wl[0]))
 
 
 class Coarse(Estimator):

@@ -30,9 +30,9 @@ import numpy as np
 from northbench.scenarios.bias_model import BiasModel
 from northbench.scenarios.earth import OMEGA_IE, earth_rate_ned, normal_gravity
 from northbench.scenarios.geometry import UNIFORM_HEADING_SIGMA, exp1, quat_from_euler_zyx, quat_to_matrix, skew1, so3_log
+from northbench.scenarios.measurement import static_attitude
 
 from .base import UnsupportedInput, heading_with_sigma
-from .coarse import static_attitude
 from .preintegration import Bins, preintegrate
 
 UP_N = np.array([0.0, 0.0, -1.0])

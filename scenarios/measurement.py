@@ -18,6 +18,10 @@ Levelling, per bin k: the mean specific force f_k in bin-start body axes, in the
 it (P_k, 2×3), against the prediction g_k·P_k·R_kᵀ·u_k + P_k·M̄_k·b_a − P_k·dfdb_k·(b_g − b̂), 1σ =
 up_sigma_k·g_k per direction. M̄ = Mᵀ/Δt: a body-fixed accelerometer bias averaged in bin-start axes;
 dfdb: the mean specific force depends on the gyro bias through the partial rotations.
+
+Static attitude (``static_attitude``): roll and pitch from a static body's mean specific force, heading
+from its levelled mean gyro rate (the paper's eq. 1), used by ``coarse`` and by the declared-static
+model's first nominal (``estimators.static_model``).
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import across, skew, so3_exp
+from .earth import level_from_specific_force
+from .geometry import across, quat_from_euler_zyx, quat_to_matrix, skew, so3_exp
 
 COMPENSATIONS = ("exact", "zeroth")
 
@@ -63,6 +68,16 @@ def zeroth_order_earth_rotation(R: np.ndarray, dt, omega_n: np.ndarray) -> np.nd
 def exact_earth_rotation(R: np.ndarray, M: np.ndarray, omega_n: np.ndarray) -> np.ndarray:
     """M·Rᵀ·ω_ie^n: the Earth rotation sensed over a bin exactly (first order in ω), (..., 3)."""
     return np.einsum("...ij,...j->...i", M, np.einsum("...ji,j->...i", R, omega_n))
+
+
+def static_attitude(f: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, heading) in rad of a static body from its mean specific force or "up" direction
+    ``f`` and its mean gyro rate ``w`` (body frame, rad/s): roll and pitch from ``f``, heading
+    atan2(−ω_E, ω_N) of the levelled rate (the paper's eq. 1)."""
+    roll, pitch = level_from_specific_force(f)
+    C_lev = quat_to_matrix(quat_from_euler_zyx(roll, pitch, 0.0))  # body → level (heading 0)
+    wl = C_lev @ w
+    return roll, pitch, float(np.arctan2(-wl[1], wl[0]))
 
 
 def planar_earth_rate(psi, C, S, dt, omega_h: float, compensation: str):
