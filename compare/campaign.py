@@ -54,10 +54,11 @@ The data (record, truth, bound) of a (point, seed) are generated once and shared
 Content key. Every run has an identity (``run_id``): the first 24 hex digits of SHA-256 over the
 canonical JSON of the scenario spec dict, the point's grid values, the seed identity, the estimator
 (label, name, version, resolved hyper-parameters, aid), the evaluation times and the metric settings.
-Its key hashes the identity together with the fingerprints of the code that makes the row
-(compare.fingerprint: scenario generator and bound, row builder and metrics, the estimator's own
-modules). Everything in a results row except the timing columns is a function of its key, so the
-results store recomputes only keys that have no file, and a row made by other code is never served.
+Its key hashes the identity together with the declared behaviour versions of the generator, the bound
+and the row builder (compare.identity; the estimator's own version is in the identity). Everything in
+a results row except the timing and provenance columns is a function of its key, so the results store
+recomputes only keys that have no file, and a row made by another declared behaviour is never served.
+Editing code re-keys nothing; the behaviour lock (compare.lock) holds the declarations honest.
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ from .campaign_estimators import (  # CampaignError and EstimatorConfig are re-e
     _int,
     _num,
 )
+from .identity import declared_versions
 from .keys import KEY_HEX, canonical_json, content_hash, run_seed, scenario_hash64  # noqa: F401 (re-exported)
 
 SEED_SCHEME = "content-hash-v1"
@@ -92,10 +94,10 @@ _TOP_KEYS = ("campaign", "scenario", "grid", "estimator")
 class Task:
     """One estimator run on a unit's data."""
 
-    key: str  # content key: run identity + the code that makes it
+    key: str  # content key: run identity + the declared versions of the layers beneath the estimator
     estimator: EstimatorConfig
-    run_id: str = ""  # the run's identity without the code (a stale row and its recomputation share it)
-    code: dict = field(default_factory=dict)
+    run_id: str = ""  # the run's identity without those versions (a stale row and its recomputation share it)
+    code: dict = field(default_factory=dict)  # provenance: the source fingerprints of the code (not keyed)
 
 
 @dataclass
@@ -358,7 +360,7 @@ class Campaign:
         if nf:  # the noise model is the file's content, not its name
             identity["noise_file_sha256"] = _file_sha256(nf)
         run_id = content_hash(identity)
-        return Task(key=content_hash({**identity, "code": est.code}), estimator=est, run_id=run_id, code=est.code)
+        return Task(key=content_hash({**identity, "declared": declared_versions()}), estimator=est, run_id=run_id, code=est.code)
 
     def run_key(self, unit: Unit, est: EstimatorConfig) -> str:
         return self.task(unit, est).key

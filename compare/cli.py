@@ -323,12 +323,6 @@ def cmd_run(a) -> int:
 
 
 def cmd_store(a) -> int:
-    if a.action == "migrate":
-        from .migrate import migrate_command
-
-        if not a.rev:
-            raise CLIError("store migrate: expected --from REV, the revision whose code made the committed runs")
-        return migrate_command(a)
     from .store import DEFAULT_RESULTS, NAME_RE, ResultsStore
 
     root = Path(a.results or DEFAULT_RESULTS)
@@ -345,6 +339,10 @@ def cmd_store(a) -> int:
 
 
 def cmd_report(a) -> int:
+    if a.audit is not None:
+        from .audit import audit_command
+
+        return audit_command(a)
     from .report import report_command
 
     return report_command(a)
@@ -424,13 +422,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="few runs per point")
     r.set_defaults(func=cmd_run)
 
-    sp = sub.add_parser("store", help="maintain the results store (compact: one file per campaign; migrate: carry committed runs across a code change that provably does not move them)")
-    sp.add_argument("action", choices=["compact", "migrate"])
-    sp.add_argument("campaigns", nargs="*", help="compact: campaign names (default: every campaign in the store); migrate: report names (default: every report with committed runs)")
+    sp = sub.add_parser("store", help="maintain the results store (compact: one file per campaign)")
+    sp.add_argument("action", choices=["compact"])
+    sp.add_argument("campaigns", nargs="*", help="campaign names (default: every campaign in the store)")
     sp.add_argument("--results", help="results directory (default ./results)")
-    sp.add_argument("--from", dest="rev", help="migrate: the git revision whose code made the committed runs")
-    sp.add_argument("--jobs", "-j", type=int, help="migrate: processes per tree for the verification (default 2)")
-    sp.add_argument("--dry-run", action="store_true", help="migrate: say what would be carried, write nothing")
     sp.set_defaults(func=cmd_store)
     rp = sub.add_parser("report", help="render a report into reports/NAME/")
     rp.add_argument("name", help="report name (reports/NAME.toml)")
@@ -441,6 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--results", help="results directory (default ./results)")
     rp.add_argument("--out", help="output directory (default reports/NAME, or reports/NAME-quick with --quick)")
     rp.add_argument("--recompute", action="store_true", help="recompute the runs instead of reading the report's committed runs, and check them bit-for-bit against those")
+    rp.add_argument("--audit", type=float, metavar="FRACTION", help="recompute this fraction of the committed runs (a random, printed sample of grid points and seeds) and fail, naming the rows, where any differs beyond the behaviour lock's tolerance; renders nothing")
+    rp.add_argument("--audit-seed", type=int, metavar="N", help="the audit's sample seed (default: $NORTHBENCH_AUDIT_SEED, else a fresh one, printed)")
+    rp.add_argument("--html-standalone", action="store_true", help="also write index-standalone.html, self-contained (figures embedded), for reading without the files beside it")
     rp.set_defaults(func=cmd_report)
     return p
 
@@ -472,7 +470,7 @@ def main(argv=None) -> int:
         parser = build_parser()
         a, extra = parser.parse_known_args(argv)
         if extra and getattr(a, "command", None) == "store" and not any(x.startswith("-") for x in extra):
-            a.campaigns = list(a.campaigns) + extra  # names after the options (`store migrate --from REV NAME`)
+            a.campaigns = list(a.campaigns) + extra  # names after the options (`store compact --results DIR NAME`)
         elif extra:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
         json_errors = bool(getattr(a, "json", False)) and getattr(a, "command", None) == "align"

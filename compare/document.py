@@ -3,7 +3,7 @@
 ``Report`` is what a renderer gets: the spec, the campaigns' rows (computed or read), and the blocks it
 appends. ``markdown`` and ``html`` write the document with the header every report carries (machine,
 wall time, runs computed and read, versions, runs per point, what changed); the HTML is the Markdown
-rendered by Python-Markdown, self-contained.
+rendered by Python-Markdown, linking the figures and tables beside it (or self-contained on request).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ import numpy as np
 import pandas as pd
 
 from .report_spec import ReportError, ReportSpec
-from .store import NOT_REPRODUCED, read_committed
+from . import committed as committed_files
+from .store import NOT_REPRODUCED
 from .version import suite_version
 
 # ---------------------------------------------------------------------------------------------------
@@ -66,7 +67,7 @@ class Report:
 
     def __init__(self, spec: ReportSpec, size: str, executor: str, results, jobs, scheduler, out: Path, progress=None, committed: Path | None = None, recompute: bool = False):
         self.spec = spec
-        self.committed = committed  # the published report's runs/ directory (compacted runs, one file per campaign)
+        self.committed = committed  # the published report's runs/ directory (compare.committed)
         self.recompute = recompute
         self.differences: list[str] = []  # with recompute: committed rows that the recomputation does not reproduce
         self.size = size
@@ -81,7 +82,9 @@ class Report:
         self.blocks: list[Block] = []
         self.files: list[str] = []
         self.runs: dict[str, CampaignRun] = {}
-        self._data: dict[str, pd.DataFrame] = {}
+        self._data: dict[str, pd.DataFrame] = {}  # what the renderer reads (compare.committed.view)
+        self.lean: dict[str, tuple[pd.DataFrame, pd.DataFrame]] = {}  # the committed form of each campaign's rows
+        self.timings: dict[str, pd.DataFrame] = {}  # each campaign's committed timings
         self._camps: dict = {}
         self.notes: list[str] = []  # header notes added by the renderer
 
@@ -100,17 +103,24 @@ class Report:
         camp = self.campaign(cid)
         st = RunStats()
         t0 = time.perf_counter()
-        cfile = self.committed / f"{camp.name}.parquet" if self.committed is not None else None
-        served = None if self.recompute else cfile
+        served = None if self.recompute else self.committed
         df = run_campaign(camp, executor=self.executor, results=self.results, jobs=self.jobs, scheduler=self.scheduler, quick=self.quick, progress=self.progress, stats=st, committed=served)
-        if self.recompute and cfile is not None:
-            self.differences += compare_rows(read_committed(cfile), df, camp.name)
         if st.lost:
             raise ReportError(f"campaign {camp.name}: {st.lost} run(s) could not be computed ({'; '.join(st.lost_messages[:2])}); render again to retry")
-        est_s = float(np.nansum(df.groupby("key")["wall_time_s"].max().to_numpy(float))) if len(df) else 0.0
-        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, est_s, st.recomputed_stale, st.committed)
-        self._data[cid] = df
-        return df
+        runs, layer = committed_files.lean(df) if len(df) else committed_files.read(None, camp.name)
+        if self.recompute and self.committed is not None:
+            self.differences += compare_rows(committed_files.expand(*committed_files.read(self.committed, camp.name)), committed_files.expand(runs, layer), camp.name)
+        old = committed_files.read_timings(self.committed)
+        old = old[old["campaign"] == camp.name] if len(old) else old
+        by_label = df.groupby("estimator")["key"].agg(set) if len(df) else {}
+        kept = {(camp.name, lab) for lab, keys in dict(by_label).items() if keys <= st.committed_keys}
+        timings = committed_files.merged_timings(old, committed_files.timings_of(df), kept)
+        self.lean[cid] = (runs, layer)
+        self.timings[cid] = timings
+        view = committed_files.expand(runs, layer, timings) if len(df) else df
+        self.runs[cid] = CampaignRun(cid, camp.name, len(camp.points), len(camp.estimators), camp.n_runs(self.quick), st.planned, st.computed, st.stored, time.perf_counter() - t0, st.lost, committed_files.estimator_seconds(timings), st.recomputed_stale, st.committed)
+        self._data[cid] = view
+        return view
 
     def labels(self, cid: str) -> list[str]:
         return [e.label for e in self.campaign(cid).estimators]
@@ -236,19 +246,21 @@ _CSS = (
 )
 
 
-def html_document(rep: Report, wall_s: float) -> str:
-    """index.md rendered by Python-Markdown (tables extension), self-contained: the figures embedded as
-    data URIs, links to the CSV files shown as their names (the HTML references nothing outside itself)."""
+def html_document(rep: Report, wall_s: float, standalone: bool = False) -> str:
+    """index.md rendered by Python-Markdown (tables extension). The figures and CSV tables are linked
+    beside it (what is committed: no figure stored twice); ``standalone``: self-contained instead, the
+    figures embedded as data URIs and the links to the CSV files shown as their names."""
     import markdown
 
     md = markdown_document(rep, wall_s)
+    if standalone:
 
-    def embed(m):
-        data = base64.b64encode((rep.out / m.group(2)).read_bytes()).decode("ascii")
-        return f"![{m.group(1)}](data:image/png;base64,{data})"
+        def embed(m):
+            data = base64.b64encode((rep.out / m.group(2)).read_bytes()).decode("ascii")
+            return f"![{m.group(1)}](data:image/png;base64,{data})"
 
-    md = _IMG.sub(embed, md)
-    md = _LINK.sub(lambda m: m.group(1) if not m.group(2).startswith("data:") else m.group(0), md)
+        md = _IMG.sub(embed, md)
+        md = _LINK.sub(lambda m: m.group(1) if not m.group(2).startswith("data:") else m.group(0), md)
     body = markdown.markdown(md, extensions=["tables"], output_format="html")
     title = html.escape(rep.spec.title)
     return f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n'

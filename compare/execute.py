@@ -17,10 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import allocator
-from .aiding import aid_draws, aided_bound
+from .aiding import aid_draws
 from .keys import canonical_json, scenario_hash64
-from .metrics import judged_failure, run_metrics, wrap_deg
+from .metrics import judged_bounds_deg, judged_failure, run_metrics, wrap_deg
 
+# The row builder's declared behaviour version (aiding, metrics, the rows' columns): part of every results
+# row's key. Bump it with any change that moves a row's numbers or columns (the behaviour lock names it).
+VERSION = "1"
 MAX_ERROR_CHARS = 500
 RAD_S_TO_DEG_H = 180.0 / np.pi * 3600.0
 
@@ -106,15 +109,16 @@ def _grid_value(v):
 
 
 def judged_bounds(ctx, cfg, cls) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """(unaided initial, judged initial, judged current, kind) bounds (deg) of one task."""
+    """(unaided initial with the aid, judged initial, judged current, kind) bounds (deg) of one task."""
     static = cls is not None and "static" in cls.assumes and "known" in ctx["bounds"]
-    c0, c1 = ctx["bounds"]["known" if static else "gyro"]
+    g0, g1 = ctx["bounds"]["gyro"]
+    k0, k1 = ctx["bounds"]["known"] if static else (np.nan, np.nan)
     kind = "known-rotation" if static else "unaided"
-    j0 = c0
     if cfg.aid is not None:
-        j0 = aided_bound(c0, cfg.aid.draw_sigma_deg)
         kind = "aided" if kind == "unaided" else kind + "+aided"
-    return ctx["bounds"]["gyro"][0], np.asarray(j0, dtype=float), np.asarray(c1, dtype=float), kind
+    draw = cfg.aid.draw_sigma_deg if cfg.aid is not None else np.nan
+    aided0, j0, j1 = judged_bounds_deg(np.asarray(g0, dtype=float), np.asarray(g1, dtype=float), k0, k1, static, draw)
+    return aided0, j0, j1, kind
 
 
 def _rows(unit, task, times, res, ctx, aid, error: str, cls=None) -> dict:
@@ -152,12 +156,12 @@ def _rows(unit, task, times, res, ctx, aid, error: str, cls=None) -> dict:
     )
     deg = np.degrees
     if ctx is not None:
-        c0, j0, j1, kind = judged_bounds(ctx, cfg, cls)
+        aided0, j0, j1, kind = judged_bounds(ctx, cfg, cls)
         cols["heading_true_deg"] = deg(ctx["true_heading"])
         cols["initial_heading_true_deg"] = np.full(m, deg(ctx["true_initial_heading"]))
         cols["crlb_heading_deg"] = np.asarray(ctx["bounds"]["gyro"][1], dtype=float)
-        cols["crlb_initial_heading_deg"] = np.asarray(c0, dtype=float)
-        cols["crlb_initial_heading_aided_deg"] = c0 if a is None else aided_bound(c0, a.draw_sigma_deg)
+        cols["crlb_initial_heading_deg"] = np.asarray(ctx["bounds"]["gyro"][0], dtype=float)
+        cols["crlb_initial_heading_aided_deg"] = aided0
         known = ctx["bounds"].get("known") if kind.startswith("known-rotation") else None  # a row is a function of its task alone
         cols["crlb_initial_heading_known_rotation_deg"] = np.asarray(known[0], dtype=float) if known else nan
         cols["bound_initial_deg"] = j0

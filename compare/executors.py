@@ -160,3 +160,15 @@ def _iter_dask(units, jobs, scheduler):
                 cluster.close()
             except Exception:
                 pass
+
+
+def iter_units(units, executor: str = "processes", jobs=None, scheduler=None):
+    """(unit, result) pairs of ``units`` computed on ``executor`` (serial, processes or dask), as they
+    finish; a result is the unit's rows or the exception that stopped it."""
+    if executor == "serial":
+        return _iter_serial(units)
+    if executor == "processes":
+        return _iter_processes(units, jobs)
+    if executor == "dask":
+        return _iter_dask(units, jobs, scheduler)
+    raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")

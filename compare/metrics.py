@@ -44,6 +44,8 @@ import numpy as np
 
 from northbench.scenarios.geometry import wrap_angle, wrap_deg
 
+from .aiding import aided_bound
+
 DEFAULT_THRESHOLD_DEG = 1.0
 FAIL_K = 5.0  # a gross error: |err| beyond 5 bounds (probability 6e-7 for an efficient Gaussian estimator)
 RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
@@ -58,6 +60,18 @@ def heading_error_deg(estimate_rad, truth_rad):
     """Estimate − truth in degrees, wrapped to (−180°, 180°] (the difference is wrapped in radians first)."""
     d = np.asarray(estimate_rad, dtype=float) - np.asarray(truth_rad, dtype=float)
     return wrap_deg(np.degrees(wrap_angle(d)))
+
+
+def judged_bounds_deg(crlb0, crlb1, known0, known1, static, draw_sigma):
+    """(unaided bound with the aid, judged initial bound, judged current bound), deg, elementwise: a run
+    that assumes a static platform (``static``) is judged by the known-rotation bounds, one handed an
+    aid (``draw_sigma`` finite: the σ of the aid's draw) by the initial bound with that prior added."""
+    static = np.asarray(static, dtype=bool)
+    draw = np.asarray(draw_sigma, dtype=float)
+    base0 = np.where(static, known0, crlb0)
+    aided = np.isfinite(draw)
+    d = np.where(aided, draw, 1.0)
+    return np.where(aided, aided_bound(crlb0, d), crlb0), np.where(aided, aided_bound(base0, d), base0), np.where(static, known1, crlb1)
 
 
 def nees(err_deg, sigma_deg):

@@ -40,7 +40,9 @@ and text computed from the rows. Output in the output directory:
 
 - ``index.md``: header (estimator versions, runs per point, machine, wall time), then per section the
   figures (PNG), the tables (CSV, also inline as Markdown) and the text below each figure;
-- ``index.html``: the same, self-contained (PNGs embedded as base64 ``data:`` URIs, no external src);
+- ``index.html``: the same, linking the PNG and CSV files beside it; with ``html_standalone``
+  (``--html-standalone``) also ``index-standalone.html``, self-contained (PNGs embedded as ``data:``
+  URIs), for a local reader (git ignores it);
 - ``manifest.json``: the files written and the campaigns' run counts (files listed in a previous
   manifest and no longer produced are removed).
 
@@ -66,6 +68,8 @@ import time
 import warnings
 from pathlib import Path
 
+import pandas as pd
+
 from .document import (  # noqa: F401 (re-exported: renderers import fmt and pct from here)
     RUNS_DIR,
     CampaignRun,
@@ -78,7 +82,10 @@ from .document import (  # noqa: F401 (re-exported: renderers import fmt and pct
     pct,
 )
 from .report_spec import SIZES, ReportError, ReportSpec, load_spec, spec_path  # noqa: F401 (re-exported)
-from .store import write_compacted
+from . import committed as committed_files
+
+STANDALONE_HTML = "index-standalone.html"
+
 
 def _publish(stage: Path, out: Path, files: list[str]):
     """Move the rendered ``files`` from ``stage`` into ``out`` (each an atomic rename, the manifest last),
@@ -95,7 +102,7 @@ def _publish(stage: Path, out: Path, files: list[str]):
         os.replace(stage / f, out / f)
     for f in set(old) - set(files) - {"manifest.json"}:
         p = out / f
-        if p.parent in (out, out / RUNS_DIR) and p.is_file():
+        if (p.parent == out or (out / RUNS_DIR) in p.parents) and p.is_file():
             try:
                 p.unlink()
             except OSError:
@@ -149,7 +156,7 @@ def committed_runs(spec: ReportSpec, size: str, out: Path) -> Path:
     return beside if beside.is_dir() else mine
 
 
-def render(name, size: str = "full", executor: str = "processes", results=None, out=None, jobs=None, scheduler=None, progress=None, recompute: bool = False) -> Rendered:
+def render(name, size: str = "full", executor: str = "processes", results=None, out=None, jobs=None, scheduler=None, progress=None, recompute: bool = False, html_standalone: bool = False) -> Rendered:
     """Render report ``name`` (reports/NAME.toml or a path) at ``size`` into ``out``."""
     import matplotlib
 
@@ -171,12 +178,12 @@ def render(name, size: str = "full", executor: str = "processes", results=None, 
     _remove_stale_stages(out)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.rendering-{os.getpid()}-", dir=out.parent))
     try:
-        return _render_into(spec, mod, size, executor, results, out, stage, jobs, scheduler, progress, t0, recompute)
+        return _render_into(spec, mod, size, executor, results, out, stage, jobs, scheduler, progress, t0, recompute, html_standalone)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float, recompute: bool = False) -> Rendered:
+def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, jobs, scheduler, progress, t0: float, recompute: bool = False, html_standalone: bool = False) -> Rendered:
     from .store import DEFAULT_RESULTS
 
     rep = Report(spec, size, executor, results if results is not None else DEFAULT_RESULTS, jobs, scheduler, stage, progress, committed=committed_runs(spec, size, out), recompute=recompute)
@@ -189,14 +196,20 @@ def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, job
     wall = time.perf_counter() - t0
     (stage / "index.md").write_text(markdown_document(rep, wall), encoding="utf-8")
     (stage / "index.html").write_text(html_document(rep, wall), encoding="utf-8")
+    if html_standalone:
+        (stage / STANDALONE_HTML).write_text(html_document(rep, wall, standalone=True), encoding="utf-8")
     if rep.differences:
         raise ReportError(f"--recompute: {len(rep.differences)} committed run(s) not reproduced, e.g. {rep.differences[0]}; the previous report is kept")
     runs = []
-    for cid, df in rep._data.items():  # the runs, committed with the report: a re-render computes nothing
-        name = f"{RUNS_DIR}/{rep.runs[cid].name}.parquet"
-        write_compacted(df, stage / name)
-        runs.append(name)
-    files = rep.files + runs + ["index.md", "index.html"]
+    for cid, (lean_runs, layer) in rep.lean.items():  # the runs, committed with the report: a re-render computes nothing
+        if len(lean_runs):
+            runs += [f"{RUNS_DIR}/{n}" for n in committed_files.write(stage / RUNS_DIR, rep.runs[cid].name, lean_runs, layer, rep.committed)]
+    if rep.timings:
+        t = pd.concat(list(rep.timings.values()), ignore_index=True) if any(len(x) for x in rep.timings.values()) else next(iter(rep.timings.values()))
+        (stage / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        (stage / RUNS_DIR / committed_files.TIMINGS_FILE).write_bytes(committed_files.timings_csv(t))
+        runs.append(f"{RUNS_DIR}/{committed_files.TIMINGS_FILE}")
+    files = rep.files + runs + ["index.md", "index.html"] + ([STANDALONE_HTML] if html_standalone else [])
     manifest = {
         "report": spec.name,
         "size": size,
@@ -224,6 +237,7 @@ def report_command(args) -> int:
         jobs=getattr(args, "jobs", None),
         scheduler=getattr(args, "scheduler", None),
         recompute=bool(getattr(args, "recompute", False)),
+        html_standalone=bool(getattr(args, "html_standalone", False)),
     )
     if getattr(args, "recompute", False):
         print(f"--recompute: every committed run of {args.name} reproduced bit-for-bit (timing columns aside)")

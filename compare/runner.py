@@ -28,9 +28,10 @@ from pathlib import Path
 
 from .campaign import Campaign, CampaignError, Unit, canonical_json, content_hash, load_campaign, run_seed  # noqa: F401 (CampaignError re-exported)
 from .execute import _err, execute_unit  # noqa: F401 (execute_unit re-exported)
-from .executors import EXECUTORS, _iter_dask, _iter_processes, _iter_serial
+from .executors import EXECUTORS, iter_units
 from .metrics import summarize
-from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning, read_committed
+from . import committed as committed_files
+from .store import DEFAULT_RESULTS, ResultsStore, StoreWarning
 
 # ---------------------------------------------------------------------------------------------------
 def _progress(total: int, enabled):
@@ -48,6 +49,7 @@ class RunStats:
         self.planned = 0
         self.stored = 0
         self.committed = 0  # of the stored: served from a report's committed runs
+        self.committed_keys: set = set()  # their keys
         self.computed = 0
         self.recomputed_stale = 0  # computed runs that replace a stored row made by other code
         self.lost = 0
@@ -70,9 +72,9 @@ def run_campaign(
     """Run ``campaign`` (a Campaign, a mapping, a TOML path or a bare name) into the results store.
 
     Computes only the runs whose key has no valid file under ``results/<campaign>/`` (default
-    ./results) nor a row in the ``committed`` compacted file (a report's committed runs), and returns
-    this campaign's rows (all its keys, computed now or before) as a DataFrame in the compare.store
-    schema.
+    ./results) nor a row among the ``committed`` runs (a report's ``runs/`` directory, compare.committed),
+    and returns this campaign's rows (all its keys, computed now or before) as a DataFrame in the
+    compare.store schema (rows served from the committed runs in their committed columns).
     """
     camp: Campaign = load_campaign(campaign)
     if executor not in EXECUTORS:
@@ -92,11 +94,15 @@ def run_campaign(
     st.planned = len(all_keys)
     done = store.scan(set(all_keys), retire=True)
     stale_ids = store.retired_run_ids(set(camp.run_ids(quick)), all_keys)
-    kept = read_committed(committed, all_keys) if committed is not None else None
-    from_commit = set(kept["key"]) - done if kept is not None and len(kept) else set()
+    kept = None
+    if committed is not None:
+        runs, layer = committed_files.read(committed, camp.name, all_keys)
+        kept = committed_files.expand(runs, layer) if len(runs) else None
+    from_commit = set(kept["key"]) - done if kept is not None else set()
     done |= from_commit
     st.stored = len(done)
     st.committed = len(from_commit)
+    st.committed_keys = from_commit
     todo = st.planned - st.stored
 
     def units():
@@ -107,14 +113,7 @@ def run_campaign(
                 yield u
 
     bar = _progress(todo, progress)
-    if todo == 0:
-        stream = iter(())  # nothing to compute: no pool, no cluster
-    elif executor == "serial":
-        stream = _iter_serial(units())
-    elif executor == "processes":
-        stream = _iter_processes(units(), jobs)
-    else:
-        stream = _iter_dask(units(), jobs, scheduler)
+    stream = iter(()) if todo == 0 else iter_units(units(), executor, jobs, scheduler)  # nothing to compute: no pool, no cluster
     try:
         for u, res in stream:
             if isinstance(res, BaseException):

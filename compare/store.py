@@ -150,14 +150,11 @@ TAIL_COLUMNS = [
 ]
 # provenance, written by the store (not by the row builder, so not part of a row's code fingerprint):
 # the suite version that computed the row. Rows written before the column existed were all made by 0.1.0.
-PROVENANCE_COLUMNS = [("suite_version", pa.string())]
+PROVENANCE_COLUMNS = [("suite_version", pa.string()), ("libraries", pa.string()), ("kernels", pa.string())]
 LEGACY_VERSION = "0.1.0"
 FIXED_COLUMNS = [c for c, _ in LEAD_COLUMNS + TAIL_COLUMNS + PROVENANCE_COLUMNS]
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
-# a committed row carried across a code change that provably does not move it (compare.migrate) keeps the
-# code identity that computed it in ``migrated_from`` (JSON with the revision; "" or absent: computed by its own code)
-MIGRATED_FROM = "migrated_from"
-NOT_REPRODUCED = TIMING_COLUMNS + tuple(c for c, _ in PROVENANCE_COLUMNS) + (MIGRATED_FROM,)  # columns a recomputation need not reproduce
+NOT_REPRODUCED = TIMING_COLUMNS + tuple(c for c, _ in PROVENANCE_COLUMNS) + ("code",)  # columns a recomputation need not reproduce
 
 
 class StoreWarning(UserWarning):
@@ -179,11 +176,13 @@ def _arrow_table(columns: dict, grid_keys=()) -> pa.Table:
     for name, typ in TAIL_COLUMNS:
         fields.append(pa.field(name, typ))
         arrays.append(pa.array(columns[name], type=typ))
+    from .identity import kernels, libraries
     from .version import suite_version
 
     n = len(columns["key"])
-    fields.append(pa.field("suite_version", pa.string()))
-    arrays.append(pa.array(columns.get("suite_version") or [suite_version()] * n, type=pa.string()))
+    for name, value in (("suite_version", suite_version), ("libraries", libraries), ("kernels", kernels)):
+        fields.append(pa.field(name, pa.string()))
+        arrays.append(pa.array(columns.get(name) or [value()] * n, type=pa.string()))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
 
@@ -193,6 +192,8 @@ def _with_provenance(df: pd.DataFrame) -> pd.DataFrame:
         df["suite_version"] = LEGACY_VERSION
     elif df["suite_version"].isna().any():
         df["suite_version"] = df["suite_version"].fillna(LEGACY_VERSION)
+    for c in ("libraries", "kernels"):  # not recorded before 0.3.0
+        df[c] = df[c].fillna("") if c in df.columns else ""
     return df
 
 

@@ -39,6 +39,10 @@ from .measurement import up_reference
 from .record import Truth
 from .sensors import SensorModel
 
+# The bound's declared behaviour version: part of every results row's key. Bump it with any change that
+# moves a bound (the behaviour lock, tests/test_behaviour_lock.py, names it).
+VERSION = "1"
+
 UNOBSERVABLE_SIGMA = UNIFORM_HEADING_SIGMA  # a bound above the σ of a heading uniform on the circle is no bound
 # negligible priors (information, physical units) that keep a singular problem solvable; a direction
 # held only by them comes out with σ far above UNOBSERVABLE_SIGMA and is reported as inf

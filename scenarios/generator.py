@@ -20,6 +20,10 @@ from .record import ImuRecord, Truth
 from .sensors import SensorModel, TriadErrors
 from .spec import ScenarioSpec
 
+# The generator's declared behaviour version: part of every results row's key. Bump it with any change
+# that moves a record or its truth (the behaviour lock, tests/test_behaviour_lock.py, names it).
+VERSION = "1"
+
 # child streams of a run's SeedSequence
 _HEADING, _MOTION, _GYRO_BIAS, _GYRO_NOISE, _GYRO_DRIFT, _ACCEL_BIAS, _ACCEL_NOISE, _ACCEL_DRIFT, _VIBRATION, _GYRO_RRW, _ACCEL_RRW = range(11)
 
