@@ -96,7 +96,7 @@ class Task:
 
     key: str  # content key: run identity + the declared versions of the layers beneath the estimator
     estimator: EstimatorConfig
-    run_id: str = ""  # the run's identity without those versions (a stale row and its recomputation share it)
+    run_id: str = ""  # the run's identity without any declared version (a stale row and its recomputation share it)
     code: dict = field(default_factory=dict)  # provenance: the source fingerprints of the code (not keyed)
 
 
@@ -359,7 +359,7 @@ class Campaign:
         nf = unit.spec.get("noise_file")
         if nf:  # the noise model is the file's content, not its name
             identity["noise_file_sha256"] = _file_sha256(nf)
-        run_id = content_hash(identity)
+        run_id = content_hash({**identity, "estimator": {k: v for k, v in identity["estimator"].items() if k != "version"}})
         return Task(key=content_hash({**identity, "declared": declared_versions()}), estimator=est, run_id=run_id, code=est.code)
 
     def run_key(self, unit: Unit, est: EstimatorConfig) -> str:

@@ -195,7 +195,7 @@ def _header(rep: Report, wall_s: float) -> list[str]:
     stale = sum(r.stale for r in rep.runs.values())
     lines += [
         f"- Rendered by `{cmd}` on {_machine()}, {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}.",
-        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows made by other code), {stored} read from the results store (`{_relative(rep.results)}`) or the report's committed runs (`runs/`, {sum(r.committed for r in rep.runs.values())} of them).",
+        f"- Wall time {wall_s:.1f} s: {computed} run(s) computed now ({rep.executor} executor; {stale} of them replace stored rows of an earlier declared version), {stored} read from the results store (`{_relative(rep.results)}`) or the report's committed runs (`runs/`, {sum(r.committed for r in rep.runs.values())} of them).",
         f"- Estimator time summed over all {sum(r.planned for r in rep.runs.values())} runs in the store: {sum(r.estimator_s for r in rep.runs.values()):.0f} s "
         f"(what a render from an empty store costs in estimator time alone, before dividing by the workers; scenario generation and bounds come on top).",
         f"- northbench {suite_version()}; estimator versions: {_versions(rep._data.values())}.",

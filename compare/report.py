@@ -246,7 +246,7 @@ def report_command(args) -> int:
     figs = sum(1 for f in res.files if f.endswith(".png"))
     tabs = sum(1 for f in res.files if f.endswith(".csv"))
     stale = sum(getattr(r, "stale", 0) for r in res.campaigns)
-    print(f"{res.index} and {res.html.name}: {figs} figure(s), {tabs} table(s); {computed} run(s) computed ({stale} replacing rows made by other code), {stored} from the store; {res.wall_s:.1f} s")
+    print(f"{res.index} and {res.html.name}: {figs} figure(s), {tabs} table(s); {computed} run(s) computed ({stale} replacing rows of an earlier declared version), {stored} from the store; {res.wall_s:.1f} s")
     return 0
 
 

@@ -216,7 +216,7 @@ def run_command(args) -> int:
     n = camp.n_runs(quick)
     print(
         f"{camp.name}: {st.planned} runs ({len(camp.points)} point(s) x {n} seed(s) x {len(camp.estimators)} estimator(s)); "
-        f"{st.computed} computed, {st.stored} already stored ({st.recomputed_stale} of the computed replace rows made by other code); {executor} executor, {st.elapsed_s:.1f} s; results in {Path(results) / camp.name}"
+        f"{st.computed} computed, {st.stored} already stored ({st.recomputed_stale} of the computed replace rows of an earlier declared version); {executor} executor, {st.elapsed_s:.1f} s; results in {Path(results) / camp.name}"
     )
     print(summary_table(df, order=[e.label for e in camp.estimators]))
     if st.lost:

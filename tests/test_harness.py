@@ -374,15 +374,20 @@ def test_rows_served_from_committed_runs_alone_keep_their_column_types(tmp_path)
     """A render on a fresh clone serves every row from the committed runs; those rows must come back
     as they were committed (an integer grid stays integer, an all-NaN float column stays float), so
     that re-committing them changes nothing."""
-    from northbench.compare.store import read_committed, write_compacted
+    from northbench.compare import committed
 
     camp = {"campaign": {"name": "types", "runs": 2, "seed": 3}, "scenario": {"motion": "static", "duration_s": 20}, "grid": {"tilt_deg": [0, 2]}, "estimator": [{"name": "coarse"}]}
     made = run_campaign(camp, executor="serial", results=tmp_path / "a", progress=False)
     assert made["tilt_deg"].dtype.kind == "i"
-    committed = write_compacted(made, tmp_path / "runs" / "types.parquet")
+    runs, layer = committed.lean(made)
+    names = committed.write(tmp_path / "runs", "types", runs, layer, None)
     st = RunStats()
-    served = run_campaign(camp, executor="serial", results=tmp_path / "empty", progress=False, stats=st, committed=committed)
+    served = run_campaign(camp, executor="serial", results=tmp_path / "empty", progress=False, stats=st, committed=tmp_path / "runs")
     assert st.computed == 0 and st.committed == 4
     assert served["tilt_deg"].dtype.kind == "i"
     assert served["crlb_initial_heading_aided_deg"].dtype.kind == "f"
-    assert dict(served.dtypes) == dict(read_committed(committed).dtypes)
+    # re-committing the served rows writes the same bytes
+    again = committed.write(tmp_path / "again", "types", *committed.lean(served), None)
+    assert again == names and all((tmp_path / "again" / n).read_bytes() == (tmp_path / "runs" / n).read_bytes() for n in names)
+    # and the view of the served rows is the view of the computed ones
+    pd.testing.assert_frame_equal(committed.view(served).drop(columns=["wall_time_s", "real_time_factor"]), committed.view(made).drop(columns=["wall_time_s", "real_time_factor"]), check_like=True)

@@ -128,7 +128,7 @@ def test_campaign_checks_hyper_parameters_against_the_declared_constraints():
         Campaign.from_mapping(d)
 
 
-# --- results that know their code -------------------------------------------------------------
+# --- provenance: the source fingerprints -------------------------------------------------------------
 def test_fingerprint_ignores_docstrings_and_comments_but_not_constants(tmp_path, monkeypatch):
     pkg = tmp_path / "fpkg"
     pkg.mkdir()
@@ -156,17 +156,17 @@ def _run(cwd: Path, toml: Path, results: Path) -> tuple[int, int, int]:
     env = {**os.environ, "PYTHONPATH": str(cwd)}
     r = subprocess.run([sys.executable, "-m", "northbench", "run", str(toml), "--executor", "serial", "--results", str(results)], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    m = re.search(r"(\d+) computed, (\d+) already stored \((\d+) of the computed replace rows made by other code\)", r.stdout)
+    m = re.search(r"(\d+) computed, (\d+) already stored \((\d+) of the computed replace rows of an earlier declared version\)", r.stdout)
     assert m, r.stdout
     return int(m.group(1)), int(m.group(2)), int(m.group(3))
 
 
 @pytest.mark.parametrize(
     "path, old, new",
-    [("scenarios/generator.py", "small = s < 1e-8", "small = s < 1e-9"), pytest.param("compare/metrics.py", "FAIL_K = 5.0", "FAIL_K = 4.0", marks=pytest.mark.slow)],
-    ids=["generator", "metrics"],
+    [("scenarios/generator.py", 'VERSION = "1"', 'VERSION = "2"'), pytest.param("compare/execute.py", 'VERSION = "1"', 'VERSION = "2"', marks=pytest.mark.slow)],
+    ids=["generator", "rows"],
 )
-def test_editing_a_constant_recomputes_and_reverting_serves_the_stored_rows(tmp_path, path, old, new):
+def test_editing_code_recomputes_nothing_bumping_a_layer_recomputes_and_reverting_serves_the_stored_rows(tmp_path, path, old, new):
     proj = tmp_path / "proj"
     _copy_project(proj)
     toml = tmp_path / "t.toml"
@@ -175,12 +175,13 @@ def test_editing_a_constant_recomputes_and_reverting_serves_the_stored_rows(tmp_
     check = subprocess.run([sys.executable, "-c", "import northbench.scenarios, northbench.compare; print(northbench.scenarios.__file__)"], cwd=proj, env={**os.environ, "PYTHONPATH": str(proj)}, capture_output=True, text=True)
     assert check.stdout.strip().startswith(str(proj)), check.stdout  # the copy is what runs
     assert _run(proj, toml, res) == (2, 0, 0)
-    assert _run(proj, toml, res) == (0, 2, 0)
     f = proj / path
     text = f.read_text()
+    f.write_text(text + "\n\ndef unused_helper():\n    return 0\n")  # code that moves nothing re-keys nothing
+    assert _run(proj, toml, res) == (0, 2, 0)
     assert old in text
     f.write_text(text.replace(old, new))
-    assert _run(proj, toml, res) == (2, 0, 2)  # stale rows are recomputed, and said so
+    assert _run(proj, toml, res) == (2, 0, 2)  # a bumped layer: its rows are recomputed, and said so
     f.write_text(text)
     assert _run(proj, toml, res) == (0, 2, 0)  # reverted: the stored rows are served again
 

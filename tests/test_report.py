@@ -14,8 +14,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from northbench.compare import committed, store
 from northbench.compare.report import render
-from northbench.compare.store import load
+
+
+def load(results, campaign):
+    """A campaign's rows in the store, as a renderer reads them (compare.committed.view: the committed
+    precision, the derived columns derived)."""
+    return committed.view(store.load(results, campaign))
 
 ROOT = Path(__file__).resolve().parent.parent
 REPORTS = ["summary", "paper", "baking", "mixed", "field"]
@@ -79,14 +85,14 @@ def test_header_states_versions_runs_machine_wall_time(rendered, name):
 
 
 @pytest.mark.parametrize("name", REPORTS)
-def test_html_is_self_contained(rendered, name):
+def test_html_links_its_figures_and_tables(rendered, name):
     r = rendered[name]["second"]
     h = r.html.read_text()
     srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)""", h)
     man = json.loads((r.out / "manifest.json").read_text())
-    assert len(srcs) == len(man["figures"])
-    assert all(s.startswith("data:image/png;base64,") for s in srcs)
-    assert not re.search(r"""\bhref\s*=""", h), "no links out of the file"
+    assert sorted(srcs) == sorted(man["figures"])  # the committed HTML links the PNGs beside it
+    hrefs = re.findall(r"""\bhref\s*=\s*["']([^"']*)""", h)
+    assert hrefs and all(x in man["tables"] for x in hrefs), "links only to the report's own tables"
     assert "<link" not in h and "<script" not in h and "@import" not in h and "url(" not in h
 
 
@@ -223,7 +229,7 @@ def test_html_renders_in_a_real_browser(rendered, name, tmp_path):
         "<script>window.onload=function(){var i=[].slice.call(document.images);"
         "document.title='ok:'+i.filter(function(x){return x.complete&&x.naturalWidth>0;}).length+':'+document.getElementsByTagName('table').length;}</script></body>",
     )
-    page = tmp_path / "probe.html"
+    page = r.out / ".probe.html"  # beside the figures it links
     page.write_text(probe)
     dom = subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120).stdout
     m = re.search(r"<title>ok:(\d+):(\d+)</title>", dom)

@@ -104,6 +104,20 @@ def test_failed_render_leaves_the_previous_report(tmp_path, monkeypatch):
     assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == sorted(again.files + ["manifest.json"])
 
 
+def test_html_standalone_embeds_the_figures(tmp_path):
+    import re
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY)
+    r = render(str(spec), size="quick", executor="serial", results=tmp_path / "res", out=tmp_path / "out", html_standalone=True)
+    man = json.loads((r.out / "manifest.json").read_text())
+    h = (r.out / "index-standalone.html").read_text()
+    srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)""", h)
+    assert len(srcs) == len(man["figures"]) > 0 and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert not re.search(r"""\bhref\s*=""", h), "no links out of the standalone file"
+    assert "data:" not in r.html.read_text()  # the committed one links them
+
+
 def test_stale_staging_directory_of_a_killed_render_is_removed(tmp_path):
     spec = tmp_path / "tiny.toml"
     spec.write_text(TINY)
@@ -140,45 +154,57 @@ def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
 
 
 def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path):
+    import pyarrow.parquet as pq
+
+    from northbench.compare import committed
     from northbench.compare.report import ReportError, render
-    from northbench.compare.store import read_committed, write_compacted
 
     spec = tmp_path / "tiny.toml"  # the mechanism, on a spec small enough to be recomputed twice
     spec.write_text(TINY)
     out = tmp_path / "tiny-out"
     first = render(str(spec), executor="serial", results=tmp_path / "a", out=out)
     assert sum(c.computed for c in first.campaigns) > 0
-    runs = sorted((out / "runs").glob("*.parquet"))
-    assert len(runs) == 3
+    runs = sorted((out / "runs").rglob("*.parquet"))
+    # one scenario layer and one file per estimator configuration, per campaign
+    assert sorted(str(p.relative_to(out / "runs")) for p in runs) == sorted(
+        f"tiny-{c}/{f}" for c in ("carousel", "random", "static") for f in ("scenario.parquet", "estimators/coarse.parquet", "estimators/ekf.parquet")
+    )
+    for p in runs:  # no timing column in a committed file; the timings have their own
+        assert not {"wall_time_s", "real_time_factor"} & set(pq.read_schema(p).names)
+    assert (out / "runs" / "timings.csv").is_file()
+    blobs = {p: p.read_bytes() for p in runs + [out / "runs" / "timings.csv"]}
     detail = (out / "detail.csv").read_text()
     # a fresh clone: no results store at all, only the committed runs
     second = render(str(spec), executor="serial", results=tmp_path / "empty", out=out)
     assert all(c.computed == 0 and c.committed == c.planned for c in second.campaigns)
     assert (out / "detail.csv").read_text() == detail  # the same rows, timings included: the same tables
-    # --recompute: computed again from nothing, checked bit-for-bit against the committed rows
+    assert {p: p.read_bytes() for p in blobs} == blobs  # and the committed files byte for byte
+    # --recompute: computed again from nothing, checked against the committed rows
     third = render(str(spec), executor="serial", results=tmp_path / "c", out=out, recompute=True)
     assert all(c.computed == c.planned for c in third.campaigns)
+    assert {p: p.read_bytes() for p in runs} == {p: blobs[p] for p in runs}  # recomputed to the same bytes
     # a committed row that the code does not reproduce is reported and the report is kept
-    df = read_committed(runs[0])
-    df.loc[0, "heading_est_deg"] += 1e-9
-    write_compacted(df, runs[0])
+    f = out / "runs" / "tiny-carousel" / "estimators" / "coarse.parquet"
+    df = pq.read_table(f).to_pandas()
+    df.loc[0, "heading_err_deg"] += 1e-3
+    f.write_bytes(committed._parquet(df))
     with pytest.raises(ReportError, match="not reproduced"):
         render(str(spec), executor="serial", results=tmp_path / "d", out=out, recompute=True)
 
 
 def _committed_reports():
-    return sorted(p.parent.parent.name for p in (ROOT / "reports").glob("*/runs/*.parquet") if not p.parent.parent.name.endswith(("-quick", "-test")))
+    return sorted({p.parent.parent.name for p in (ROOT / "reports").glob("*/runs/timings.csv") if not p.parent.parent.name.endswith(("-quick", "-test"))})
 
 
-@pytest.mark.parametrize("name", sorted(set(_committed_reports())))
+@pytest.mark.parametrize("name", _committed_reports())
 def test_a_committed_report_re_renders_from_its_committed_runs_alone(name):
-    """Every run a committed report needs is in its runs/ with the key today's code gives it: a fresh
-    clone re-renders it without computing (after a change to the code that makes rows, re-render it)."""
-    from northbench.compare.store import read_committed
+    """Every run a committed report needs is in its runs/ with the key today's declarations give it: a
+    fresh clone re-renders it without computing (after a version bump, re-render it)."""
+    from northbench.compare import committed
 
     spec = load_spec(name)
     for cid in spec.campaigns:
         camp = spec.campaign(cid, "full")
-        have = set(read_committed(ROOT / "reports" / name / "runs" / f"{camp.name}.parquet")["key"])
+        have = committed.committed_keys(ROOT / "reports" / name / "runs", camp.name)
         missing = set(camp.keys()) - have
-        assert not missing, f"reports/{name}: {len(missing)} of {len(camp.keys())} runs of {camp.name} are not among its committed runs (made by other code, or a new configuration): run 'northbench report {name}'"
+        assert not missing, f"reports/{name}: {len(missing)} of {len(camp.keys())} runs of {camp.name} are not among its committed runs (a declared version was bumped, or a new configuration): run 'northbench report {name}'"
