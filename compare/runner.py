@@ -95,8 +95,12 @@ def run_campaign(
     done = store.scan(set(all_keys), retire=True)
     stale_ids = store.retired_run_ids(set(camp.run_ids(quick)), all_keys)
     kept = None
+    stale_slots: set = set()  # (point, estimator, seed) of committed runs under another key: their recomputation replaces them
     if committed is not None:
-        runs, layer = committed_files.read(committed, camp.name, all_keys)
+        runs, layer = committed_files.read(committed, camp.name)
+        wanted = runs["key"].isin(set(all_keys)).to_numpy(bool) if len(runs) else []
+        stale_slots = set(zip(*(runs.loc[~wanted, c] for c in ("point", "estimator", "seed_index")))) if len(runs) else set()
+        runs = runs[wanted].reset_index(drop=True) if len(runs) else runs
         kept = committed_files.expand(runs, layer) if len(runs) else None
     from_commit = set(kept["key"]) - done if kept is not None else set()
     done |= from_commit
@@ -123,7 +127,7 @@ def run_campaign(
                 for key, cols, grid_keys in res:
                     store.write(key, cols, grid_keys)
                     st.computed += 1
-                    st.recomputed_stale += cols["run_id"][0] in stale_ids
+                    st.recomputed_stale += cols["run_id"][0] in stale_ids or (cols["point"][0], cols["estimator"][0], cols["seed_index"][0]) in stale_slots
             if bar is not None:
                 bar.update(len(u.tasks))
     except KeyboardInterrupt:

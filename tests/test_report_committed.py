@@ -153,7 +153,7 @@ def test_list_tells_reports_from_campaigns_and_report_names_the_right_command():
     assert r.returncode == 2 and r.stderr.strip().endswith("run it with 'northbench run smoke'") and "\n" not in r.stderr.strip()
 
 
-def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path):
+def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reproduces_them(tmp_path, monkeypatch):
     import pyarrow.parquet as pq
 
     from northbench.compare import committed
@@ -183,6 +183,15 @@ def test_committed_runs_make_a_fresh_render_compute_nothing_and_recompute_reprod
     third = render(str(spec), executor="serial", results=tmp_path / "c", out=out, recompute=True)
     assert all(c.computed == c.planned for c in third.campaigns)
     assert {p: p.read_bytes() for p in runs} == {p: blobs[p] for p in runs}  # recomputed to the same bytes
+    # a bumped estimator version: exactly its runs are recomputed, counted as replacing the committed
+    # ones, and only its files change
+    import northbench.estimators.registry as registry
+
+    monkeypatch.setattr(registry.load("coarse"), "version", registry.load("coarse").version + ".1")
+    bumped = render(str(spec), executor="serial", results=tmp_path / "e", out=out)
+    assert all(c.computed == c.stale == c.planned // 2 for c in bumped.campaigns)
+    changed = sorted(str(p.relative_to(out / "runs")) for p in blobs if p.read_bytes() != blobs[p])
+    assert changed == ["timings.csv"] + [f"tiny-{c}/estimators/coarse.parquet" for c in ("carousel", "random", "static")]
     # a committed row that the code does not reproduce is reported and the report is kept
     f = out / "runs" / "tiny-carousel" / "estimators" / "coarse.parquet"
     df = pq.read_table(f).to_pandas()
