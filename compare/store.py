@@ -35,7 +35,7 @@ estimator_name                   string    registry name
 estimator_version                string    the estimator class's ``version``
 estimator_family                 string    its declared family: smoother, filter or analytic
 params                           string    JSON of the resolved hyper-parameters (defaults filled in)
-code                             string    JSON of the code fingerprints (compare.fingerprint) in the key
+code                             string    JSON of the source fingerprints of the code that made it (compare.fingerprint; provenance, not keyed)
 initial_heading_error_deg        float64   aid scale e (NaN: no aid; compare.aiding)
 aid_distribution                 string    the aid's draw: normal N(0, e²), uniform U(−e, e), fixed ±e ("": none)
 aid_sigma_deg                    float64   the σ declared to the estimator with the aid
@@ -72,8 +72,12 @@ wall_time_s                      float64   estimator wall time up to t_s (not de
 real_time_factor                 float64   t_s / wall_time_s (not deterministic)
 
 
-Only ``wall_time_s`` and ``real_time_factor`` vary between executions; every other column is a
-deterministic function of the key.
+Provenance, written by the store: ``suite_version``, ``libraries`` (JSON of the Python and numerical
+library versions) and ``kernels`` (JSON of the compiled kernels' source digests, compare.identity).
+
+Only ``wall_time_s``, ``real_time_factor`` and the provenance vary between executions; every other
+column is a deterministic function of the key (on one machine; compare.lock says how far another
+machine's rounding moves them).
 """
 
 from __future__ import annotations
@@ -192,7 +196,7 @@ def _with_provenance(df: pd.DataFrame) -> pd.DataFrame:
         df["suite_version"] = LEGACY_VERSION
     elif df["suite_version"].isna().any():
         df["suite_version"] = df["suite_version"].fillna(LEGACY_VERSION)
-    for c in ("libraries", "kernels"):  # not recorded before 0.3.0
+    for c in ("libraries", "kernels"):  # rows written before these were recorded: unknown
         df[c] = df[c].fillna("") if c in df.columns else ""
     return df
 
