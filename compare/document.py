@@ -48,7 +48,7 @@ class CampaignRun:
     elapsed_s: float
     lost: int
     estimator_s: float = 0.0  # estimator wall time summed over the campaign's stored runs
-    stale: int = 0  # computed runs that replaced rows made by other code
+    stale: int = 0  # computed runs that replaced rows of an earlier declared version
     committed: int = 0  # of the stored runs: served from the report's committed runs
 
 

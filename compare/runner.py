@@ -51,7 +51,7 @@ class RunStats:
         self.committed = 0  # of the stored: served from a report's committed runs
         self.committed_keys: set = set()  # their keys
         self.computed = 0
-        self.recomputed_stale = 0  # computed runs that replace a stored row made by other code
+        self.recomputed_stale = 0  # computed runs that replace a stored row of an earlier declared version
         self.lost = 0
         self.lost_messages: list[str] = []
         self.elapsed_s = 0.0

@@ -319,7 +319,7 @@ class ResultsStore:
 
     def retired_run_ids(self, run_ids, keys_now=None) -> set[str]:
         """The run identities among ``run_ids`` held by the files the last ``scan`` retired, and by
-        compacted rows whose key is not among ``keys_now``: rows of those runs made by other code (or
+        compacted rows whose key is not among ``keys_now``: rows of those runs under an earlier declared version (or
         an earlier configuration), which the campaign now recomputes. Only what the last scan retired
         is read (files retired by an earlier, interrupted run are recomputed but not counted): the
         cost follows what changed, not the store's history."""
@@ -447,7 +447,7 @@ def write_compacted(df: pd.DataFrame, path) -> Path:
 def read_committed(path, keys=None) -> pd.DataFrame:
     """Rows of a compacted campaign file whose key is among ``keys`` (all when None); empty if absent.
 
-    Rows whose key the campaign no longer has (other code, another configuration) are not served.
+    Rows whose key the campaign no longer has (an earlier declared version, another configuration) are not served.
     """
     path = Path(path)
     if not path.is_file():
