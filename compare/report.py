@@ -205,7 +205,7 @@ def _render_into(spec, mod, size, executor, results, out: Path, stage: Path, job
         if len(lean_runs):
             runs += [f"{RUNS_DIR}/{n}" for n in committed_files.write(stage / RUNS_DIR, rep.runs[cid].name, lean_runs, layer, rep.committed)]
     if rep.timings:
-        t = pd.concat(list(rep.timings.values()), ignore_index=True) if any(len(x) for x in rep.timings.values()) else next(iter(rep.timings.values()))
+        t = pd.concat([x for x in rep.timings.values() if len(x)] or list(rep.timings.values())[:1], ignore_index=True)
         (stage / RUNS_DIR).mkdir(parents=True, exist_ok=True)
         (stage / RUNS_DIR / committed_files.TIMINGS_FILE).write_bytes(committed_files.timings_csv(t))
         runs.append(f"{RUNS_DIR}/{committed_files.TIMINGS_FILE}")

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from northbench.compare import lock
 from northbench.compare.runner import RunStats, run_campaign
