@@ -46,21 +46,23 @@ def _first_probe(name, campaign="carousel"):
 def test_an_output_moved_without_a_version_bump_fails_naming_the_estimator(monkeypatch):
     cls = registry.load("coarse")
     real = cls._align
-
-    def moved(self, problem):  # a change of code that moves the heading by 1e-8 rad (2 milli-arcsec)
-        est = real(self, problem)
-        return dataclasses.replace(est, heading=est.heading + 1e-8, initial_heading=est.initial_heading + 1e-8)
-
-    monkeypatch.setattr(cls, "_align", moved)
     probe = _first_probe("coarse", "static")  # a navigation-grade static base: σ ≈ 0.05°
+    before = lock.compute([probe])
+
+    def moved_by(rad):  # a change of code that moves the heading by ``rad``
+        return lambda self, p: dataclasses.replace(est := real(self, p), heading=est.heading + rad, initial_heading=est.initial_heading + rad)
+
+    # beyond the tolerance (1e-3 rad): the check fails on any machine, naming the estimator to bump
+    monkeypatch.setattr(cls, "_align", moved_by(1e-3))
     findings, _ = lock.check(probe_list=[probe])
-    assert [f.layer for f in findings] == ["estimator"]
+    assert [f.layer for f in findings] == ["estimator"] and f"{probe.name}: heading_est_deg moved" in findings[0].line()
     assert "estimator 'coarse'" in findings[0].line() and "bump" in findings[0].line()
-    # across machines the tolerance (1e-3 σ) lets that through, and not a move of 1e-3 rad
-    assert not lock.compare(lock.read_lock()["probes"], lock.compute([probe]), exact=False)
-    monkeypatch.setattr(cls, "_align", lambda self, p: dataclasses.replace(real(self, p), heading=real(self, p).heading + 1e-3))
-    (f,) = lock.compare(lock.read_lock()["probes"], lock.compute([probe]), exact=False)
-    assert f.layer == "estimator" and f.column == "heading_est_deg"
+    # a move of 1e-8 rad (2 milli-arcsec): caught bit for bit (the lock's own machine), let through as
+    # rounding across machines (within 1e-3 of σ)
+    monkeypatch.setattr(cls, "_align", moved_by(1e-8))
+    after = lock.compute([probe])
+    assert [f.layer for f in lock.compare(before, after, exact=True)] == ["estimator"]
+    assert lock.compare(before, after, exact=False) == []
 
 
 def test_a_source_change_that_moves_nothing_passes_and_a_version_bump_is_named(monkeypatch):
