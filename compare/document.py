@@ -84,6 +84,7 @@ class Report:
         self._data: dict[str, pd.DataFrame] = {}  # what the renderer reads (compare.committed.view)
         self.lean: dict[str, tuple[pd.DataFrame, pd.DataFrame]] = {}  # the committed form of each campaign's rows
         self.timings: dict[str, pd.DataFrame] = {}  # each campaign's committed timings
+        self._committed_timings: pd.DataFrame | None = None
         self._camps: dict = {}
         self.notes: list[str] = []  # header notes added by the renderer
 
@@ -109,7 +110,9 @@ class Report:
         runs, layer = committed_files.lean(df) if len(df) else committed_files.read(None, camp.name)
         if self.recompute and self.committed is not None:
             self.differences += compare_rows(committed_files.expand(*committed_files.read(self.committed, camp.name)), committed_files.expand(runs, layer), camp.name)
-        old = committed_files.read_timings(self.committed)
+        if self._committed_timings is None:  # the committed timings file, read once per render
+            self._committed_timings = committed_files.read_timings(self.committed)
+        old = self._committed_timings
         old = old[old["campaign"] == camp.name] if len(old) else old
         by_label = df.groupby("estimator")["key"].agg(set) if len(df) else {}
         kept = {(camp.name, lab) for lab, keys in dict(by_label).items() if keys <= st.committed_keys}
